@@ -1,0 +1,502 @@
+"""ACER: Sample Efficient Actor-Critic with Experience Replay (Wang et al., 2017, arXiv:1611.01224)."""
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.vec_env import VecEnv
+from torch.nn import functional as F
+
+from sb3_acer.buffers import DictTrajectoryReplayBuffer, TensorObs, TrajectoryReplayBuffer, TrajectorySamples
+from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_surrogate
+from sb3_acer.targets import importance_ratio, retrace_targets, retrace_traces
+from sb3_acer.trust_region import trust_region_projection
+
+SelfACER = TypeVar("SelfACER", bound="ACER")
+
+#: Diagnostics of one update, logged under ``train/`` (means over the updates of a ``train()`` call)
+DIAGNOSTICS = (
+    "policy_loss",
+    "bias_correction",
+    "q_loss",
+    "entropy",
+    "truncated_weight",
+    "ratio_above_c",
+    "kl_to_average",
+    "trust_region_adjustment",
+    "explained_variance",
+    "grad_norm",
+    "q_ret",
+)
+
+
+def _rows(obs: TensorObs, stop: int) -> TensorObs:
+    """The first ``stop`` rows of array or dict observations."""
+    if isinstance(obs, dict):
+        return {key: value[:stop] for key, value in obs.items()}
+    return obs[:stop]
+
+
+def _explained_variance(prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
+    """``1 - Var[target - prediction] / Var[target]`` (NaN-free: 0 where the target is constant)."""
+    target_var = target.var(unbiased=False)
+    return th.where(target_var > 0, 1.0 - (target - prediction).var(unbiased=False) / target_var.clamp_min(1e-12), 0.0)
+
+
+class ACER(OffPolicyAlgorithm):
+    """
+    Actor-Critic with Experience Replay (ACER), for ``Discrete`` and ``Box`` action spaces.
+
+    Paper: https://arxiv.org/abs/1611.01224
+
+    Every ``n_steps`` steps of the ``n_envs`` envs, ``train()`` does one update on the segment just
+    collected, then ``Poisson(replay_ratio)`` updates on ``batch_size`` segments sampled from the
+    trajectory replay. Each update uses Retrace targets, truncated importance sampling with bias
+    correction, the trust-region projection against an average policy network, and the critic loss.
+
+    :param policy: The policy model (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``)
+    :param env: The environment to learn from (if registered in Gym, can be str)
+    :param learning_rate: Learning rate, constant or a schedule of the remaining progress
+    :param n_steps: Trajectory length ``k`` of every update (on-policy and replayed), in steps of one env
+    :param buffer_size: Replay capacity in transitions, over all envs
+    :param batch_size: Number of segments of ``n_steps`` steps in a replayed update
+    :param replay_ratio: Mean of the Poisson number of replayed updates per on-policy update; 0 is on-policy ACER
+    :param replay_start: Environment steps collected (counted like ``num_timesteps``) before replayed updates begin
+    :param gamma: Discount factor
+    :param ent_coef: Entropy coefficient (inside the projected gradient in trust-region mode)
+    :param q_coef: Coefficient of the critic loss
+    :param max_grad_norm: Maximum norm of the gradient (clipping)
+    :param truncation_clip: Importance-weight truncation constant ``c`` (eq. 9)
+    :param trust_region: Project the policy gradient onto the trust region of the average policy (eq. 12)
+    :param trust_region_delta: Trust-region radius ``delta`` (eq. 11)
+    :param average_decay: Decay ``alpha`` of the average policy network, ``theta_a <- alpha theta_a + (1 - alpha) theta``
+    :param n_sdn_samples: Number of samples ``n`` of the stochastic dueling network (Box actions)
+    :param action_noise: Not supported: ACER acts with its stochastic policy, which is the recorded mu
+    :param replay_buffer_class: Replay buffer class (a ``TrajectoryReplayBuffer``), chosen from the observation space by default
+    :param replay_buffer_kwargs: Keyword arguments of the replay buffer
+    :param stats_window_size: Window size for the rollout logging, in episodes
+    :param tensorboard_log: The log location for tensorboard (if None, no logging)
+    :param policy_kwargs: Additional arguments of the policy on creation
+    :param verbose: 0 no output, 1 info messages, 2 debug messages
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run; "auto" uses the GPU if possible
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    policy: ACERPolicy
+    replay_buffer: TrajectoryReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[ACERPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 7e-4,
+        n_steps: int = 20,
+        buffer_size: int = 20_000,
+        batch_size: int = 16,
+        replay_ratio: float = 4.0,
+        replay_start: int = 1_000,
+        gamma: float = 0.99,
+        ent_coef: float = 0.01,
+        q_coef: float = 0.5,
+        max_grad_norm: float = 10.0,
+        truncation_clip: float = 10.0,
+        trust_region: bool = True,
+        trust_region_delta: float = 1.0,
+        average_decay: float = 0.99,
+        n_sdn_samples: int = 5,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[TrajectoryReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        _check_arguments(
+            n_steps=n_steps,
+            batch_size=batch_size,
+            replay_ratio=replay_ratio,
+            replay_start=replay_start,
+            truncation_clip=truncation_clip,
+            trust_region_delta=trust_region_delta,
+            average_decay=average_decay,
+            n_sdn_samples=n_sdn_samples,
+            action_noise=action_noise,
+        )
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=0,  # ACER always acts with pi: no random warm-up (mu must be the acting policy)
+            batch_size=batch_size,
+            gamma=gamma,
+            train_freq=(n_steps, "step"),
+            gradient_steps=1,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            n_steps=1,  # SB3's n-step returns: not ACER's trajectory length, which is set below
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=None,  # checked in _setup_model, with a ValueError
+        )
+        self.n_steps = n_steps
+        self.replay_ratio = replay_ratio
+        self.replay_start = replay_start
+        self.ent_coef = ent_coef
+        self.q_coef = q_coef
+        self.max_grad_norm = max_grad_norm
+        self.truncation_clip = truncation_clip
+        self.trust_region = trust_region
+        self.trust_region_delta = trust_region_delta
+        self.average_decay = average_decay
+        self.n_sdn_samples = n_sdn_samples
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if not isinstance(self.action_space, (spaces.Discrete, spaces.Box)):
+            raise ValueError(f"ACER supports Discrete and Box action spaces, got {self.action_space}")
+        if self.buffer_size // self.n_envs < self.n_steps:
+            raise ValueError(
+                f"buffer_size={self.buffer_size} holds {self.buffer_size // self.n_envs} steps per env, "
+                f"fewer than n_steps={self.n_steps}"
+            )
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.replay_buffer_class is None:
+            dict_obs = isinstance(self.observation_space, spaces.Dict)
+            self.replay_buffer_class = DictTrajectoryReplayBuffer if dict_obs else TrajectoryReplayBuffer
+        if not issubclass(self.replay_buffer_class, TrajectoryReplayBuffer):
+            raise ValueError(f"ACER needs a TrajectoryReplayBuffer, got replay_buffer_class={self.replay_buffer_class}")
+        if self.replay_buffer is None:
+            self.replay_buffer = self.replay_buffer_class(
+                self.buffer_size,
+                self.observation_space,
+                self.action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                **self.replay_buffer_kwargs,
+            )
+        self.policy = self.policy_class(self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs)
+        self.policy = self.policy.to(self.device)
+        self._convert_train_freq()
+        self._last_behaviour_stats: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ acting and storing
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Act with pi (never a random warm-up nor action noise), recording its statistics as mu.
+
+        :return: the action sent to the env (Box: clipped to the bounds) and the action to store
+            (Box: exactly the sample in ``[-1, 1]`` space whose density mu describes)
+        """
+        assert self._last_obs is not None, "self._last_obs was not set"
+        obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
+        with th.no_grad():
+            actions, behaviour_stats = self.policy.act(obs_tensor)
+        self._last_behaviour_stats = behaviour_stats.cpu().numpy()
+        buffer_actions = actions.cpu().numpy()
+        if isinstance(self.action_space, spaces.Box):
+            env_actions = self.policy.unscale_action(np.clip(buffer_actions, -1.0, 1.0)).astype(self.action_space.dtype)
+            return env_actions.reshape(n_envs, *self.action_space.shape), buffer_actions
+        return buffer_actions, buffer_actions
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        # SB3 handles terminal and unnormalised observations; the buffer takes mu from here
+        assert isinstance(replay_buffer, TrajectoryReplayBuffer)
+        assert self._last_behaviour_stats is not None
+        replay_buffer.record_behaviour(self._last_behaviour_stats)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        rollout = super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval)
+        if not rollout.continue_training:
+            # A callback stopped training after env.step() and before the step was stored: the env
+            # is past the stored data. Close the open episodes; the next learn() resets the env.
+            self.replay_buffer.close_episodes()
+            self._last_obs = None  # type: ignore[assignment]
+        return rollout
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        env_reset = reset_num_timesteps or self._last_obs is None
+        if env_reset and self.replay_buffer is not None:
+            # SB3 resets the env here without an episode end: the stored episodes are cut
+            self.replay_buffer.close_episodes()
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    def learn(
+        self: SelfACER,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "ACER",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfACER:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    # ------------------------------------------------------------------ training
+
+    def train(self, gradient_steps: int, batch_size: int) -> None:
+        """
+        One update on the segment just collected, then ``Poisson(replay_ratio)`` updates on
+        replayed segments once ``replay_start`` steps were collected (Algorithm 1).
+        """
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        env = self._vec_normalize_env
+        batches = [self.replay_buffer.latest(self.n_steps, env)]
+        if self.replay_ratio > 0 and self.num_timesteps >= self.replay_start:
+            n_replayed = np.random.poisson(self.replay_ratio)
+            batches += [self.replay_buffer.sample(batch_size, env, self.n_steps) for _ in range(n_replayed)]
+        diagnostics = np.mean([self._update(batch) for batch in batches], axis=0)
+        self._n_updates += len(batches)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/updates_per_train", len(batches))
+        for name, value in zip(DIAGNOSTICS, diagnostics):
+            self.logger.record(f"train/{name}", float(value))
+
+    def _update(self, batch: TrajectorySamples) -> np.ndarray:
+        """
+        One ACER update (Algorithm 2 for Discrete actions, Algorithm 3 for Box actions).
+
+        The gradient ``g`` w.r.t. the statistics ``phi`` (see ``ACERPolicy``) of every state is the
+        bias-corrected policy gradient plus ``ent_coef`` times the entropy gradient; it is projected
+        row by row onto the trust region of the average policy, then back-propagated from ``phi``
+        into the network as the mean over the ``T * B`` states.
+
+        :return: the values of ``DIAGNOSTICS``
+        """
+        n_steps, n_seg = batch.rewards.shape
+        n_rows = n_steps * n_seg
+        # One forward pass over the segment, bootstrap and terminal observations (T * B + B + K rows)
+        stats_all, latent_all = self.policy.statistics(batch.observations)
+        stats = stats_all[:n_rows]
+        phi = stats.detach().requires_grad_(True)  # the statistics on which g, k and z live
+        if self.policy.is_discrete:
+            surrogate, q_taken, q_ret, critic_loss, ratio = self._discrete_terms(batch, phi, stats_all, latent_all)
+        else:
+            surrogate, q_taken, q_ret, critic_loss, ratio = self._continuous_terms(batch, phi, stats_all, latent_all)
+
+        entropy = self.policy.entropy(phi)
+        objective = surrogate.truncated + surrogate.correction + self.ent_coef * entropy  # (T * B,)
+        g = th.autograd.grad(objective.sum(), phi)[0]  # (T * B, p): row t of the sum is state t's objective
+        kl = self.policy.kl_from_average(self.policy.average_statistics(_rows(batch.observations, n_rows)), phi)
+        if self.trust_region:
+            k = th.autograd.grad(kl.sum(), phi)[0]
+            z = trust_region_projection(g, k, self.trust_region_delta)
+        else:
+            z = g
+        # d(policy_loss)/d(phi) = -z / (T * B): the projected step, a mean over the states
+        policy_loss = -(stats * z).sum(dim=-1).mean()
+        loss = policy_loss + self.q_coef * critic_loss
+
+        self.policy.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = th.nn.utils.clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
+        with th.no_grad():
+            values = th.stack(
+                [
+                    -surrogate.truncated.mean(),
+                    -surrogate.correction.mean(),
+                    critic_loss,
+                    entropy.mean(),
+                    surrogate.truncated_weight.mean(),
+                    (ratio > self.truncation_clip).float().mean(),
+                    kl.mean(),
+                    (g - z).norm(dim=-1).mean(),
+                    _explained_variance(q_taken.flatten(), q_ret.flatten()),
+                    grad_norm,
+                    q_ret.mean(),
+                ]
+            ).cpu().numpy()
+        non_finite = [name for name, value in zip(DIAGNOSTICS, values) if not np.isfinite(value)]
+        if non_finite:
+            raise ValueError(
+                f"ACER update stopped before the optimizer step: non-finite {', '.join(non_finite)} "
+                f"(n_updates={self._n_updates}); lower the learning rate or check the rewards and observations"
+            )
+        self.policy.optimizer.step()
+        self.policy.update_average(self.average_decay)
+        return values
+
+    def _next_values(self, values: th.Tensor, extra_values: th.Tensor, batch: TrajectorySamples) -> th.Tensor:
+        """
+        ``V(x_{t+1})`` of every step: 0 where the episode terminated, V of the terminal observation
+        where it was truncated, else V of the next row (the bootstrap observation at ``t = T - 1``).
+
+        :param values: ``V(x_t)`` of the segment steps, ``(T, B)``
+        :param extra_values: V of the ``B`` bootstrap and ``K`` terminal observations, ``(B + K,)``
+        :return: ``(T, B)``
+        """
+        n_seg = values.shape[1]
+        # (T, B) -> rows 1..T-1 followed by the bootstrap row
+        next_values = th.cat([values[1:], extra_values[:n_seg].unsqueeze(0)], dim=0)
+        next_values = next_values.flatten().index_put((batch.truncated_index,), extra_values[n_seg:])
+        return next_values.view_as(values) * (1.0 - batch.terminated)
+
+    def _ends(self, batch: TrajectorySamples) -> th.Tensor:
+        return th.clamp(batch.terminated + batch.truncated, max=1.0)
+
+    def _discrete_terms(
+        self, batch: TrajectorySamples, phi: th.Tensor, stats_all: th.Tensor, latent_all: th.Tensor
+    ) -> tuple[PolicySurrogate, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate, Q loss."""
+        n_steps, n_seg = batch.rewards.shape
+        n_rows = n_steps * n_seg
+        q_all = self.policy.q_values(latent_all)  # (T * B + B + K, n_actions)
+        q_values = q_all[:n_rows]
+        with th.no_grad():
+            values_all = (F.softmax(stats_all, dim=-1) * q_all).sum(dim=-1)  # V = sum_a pi(a) Q(x, a)
+        actions = batch.actions.flatten().long()  # (T, B) -> (T * B,)
+        behaviour_log_probs = batch.behaviour_stats.view(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
+        log_probs = F.log_softmax(phi, dim=-1)
+        q_taken = q_values.gather(1, actions.unsqueeze(1)).squeeze(1)
+        ratio = importance_ratio(log_probs.gather(1, actions.unsqueeze(1)), behaviour_log_probs.gather(1, actions.unsqueeze(1)))
+        ratio = ratio.squeeze(1)
+        next_values = self._next_values(values_all[:n_rows].view(n_steps, n_seg), values_all[n_rows:], batch)
+        q_ret = retrace_targets(
+            batch.rewards,
+            next_values,
+            q_taken.detach().view(n_steps, n_seg),
+            retrace_traces(ratio).view(n_steps, n_seg),
+            self._ends(batch),
+            self.gamma,
+        ).flatten()
+        surrogate = discrete_policy_surrogate(log_probs, behaviour_log_probs, actions, q_ret, q_values, self.truncation_clip)
+        critic_loss = 0.5 * F.mse_loss(q_taken, q_ret)
+        return surrogate, q_taken, q_ret, critic_loss, ratio
+
+    def _continuous_terms(
+        self, batch: TrajectorySamples, phi: th.Tensor, stats_all: th.Tensor, latent_all: th.Tensor
+    ) -> tuple[PolicySurrogate, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate, eq. 14 critic."""
+        n_steps, n_seg = batch.rewards.shape
+        n_rows = n_steps * n_seg
+        policy = self.policy
+        actions = batch.actions.view(n_rows, -1)  # (T, B, d) -> (T * B, d)
+        behaviour_stats = batch.behaviour_stats.view(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
+        sampled = policy.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
+        # (2, T * B, d) -> Q~ (2, T * B): at the taken and at the sampled action
+        q_tilde, values = policy.dueling_q_values(phi, latent_all[:n_rows], th.stack([actions, sampled]), self.n_sdn_samples)
+        q_taken, q_sampled = q_tilde
+        with th.no_grad():
+            extra_values = policy.state_values(stats_all[n_rows:], latent_all[n_rows:])
+        log_prob_taken = policy.log_prob(phi, actions)
+        log_prob_sampled = policy.log_prob(phi, sampled)
+        behaviour_log_prob_taken = policy.behaviour_log_prob(behaviour_stats, actions)
+        ratio = importance_ratio(log_prob_taken, behaviour_log_prob_taken)
+        next_values = self._next_values(values.detach().view(n_steps, n_seg), extra_values, batch)
+        ends = self._ends(batch)
+        q_taken_tb = q_taken.detach().view(n_steps, n_seg)
+        traces = retrace_traces(ratio, policy.action_dim).view(n_steps, n_seg)
+        q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, self.gamma).flatten()
+        q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, self.gamma).flatten()
+        surrogate = continuous_policy_surrogate(
+            log_prob_taken,
+            behaviour_log_prob_taken,
+            q_opc,
+            log_prob_sampled,
+            policy.behaviour_log_prob(behaviour_stats, sampled),
+            q_sampled,
+            values,
+            self.truncation_clip,
+        )
+        # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V
+        value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()
+        critic_loss = 0.5 * (F.mse_loss(q_taken, q_ret) + F.mse_loss(values, value_target))
+        return surrogate, q_taken, q_ret, critic_loss, ratio
+
+    # ------------------------------------------------------------------ saving
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_last_behaviour_stats"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer"], []
+
+
+def _check_arguments(
+    n_steps: int,
+    batch_size: int,
+    replay_ratio: float,
+    replay_start: int,
+    truncation_clip: float,
+    trust_region_delta: float,
+    average_decay: float,
+    n_sdn_samples: int,
+    action_noise: ActionNoise | None,
+) -> None:
+    """Raise ``ValueError`` naming the first invalid ACER argument."""
+    checks = [
+        (isinstance(n_steps, (int, np.integer)) and n_steps >= 1, f"n_steps must be an integer >= 1, got {n_steps!r}"),
+        (isinstance(batch_size, (int, np.integer)) and batch_size >= 1, f"batch_size must be an integer >= 1, got {batch_size!r}"),
+        (np.isfinite(replay_ratio) and replay_ratio >= 0, f"replay_ratio must be >= 0, got {replay_ratio!r}"),
+        (replay_start >= 0, f"replay_start must be >= 0, got {replay_start!r}"),
+        (np.isfinite(truncation_clip) and truncation_clip >= 0, f"truncation_clip (c) must be >= 0, got {truncation_clip!r}"),
+        (np.isfinite(trust_region_delta) and trust_region_delta > 0, f"trust_region_delta must be > 0, got {trust_region_delta!r}"),
+        (0.0 <= average_decay <= 1.0, f"average_decay (alpha) must be in [0, 1], got {average_decay!r}"),
+        (isinstance(n_sdn_samples, (int, np.integer)) and n_sdn_samples >= 1, f"n_sdn_samples must be an integer >= 1, got {n_sdn_samples!r}"),
+        (action_noise is None, f"ACER acts with its stochastic policy (the recorded mu): action_noise must be None, got {action_noise!r}"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise ValueError(message)

@@ -1,0 +1,280 @@
+"""
+Trajectory replay for ACER.
+
+Per env, a circular array over time of the steps in the order they happened: observation, action,
+reward, ``terminated``, ``truncated`` and the behaviour policy's statistics (mu). The observation
+that follows a step is the next row, except at an episode end (the env reset) and after the newest
+step; the terminal observation of a truncated step is kept for the bootstrap value, and the
+observation after the newest step is kept until it becomes the next row.
+
+Samples are segments of ``n_steps`` consecutive steps of one env, time-major ``(T, B)``, that never
+cross the write pointer (old and new data are not consecutive). Episode ends inside a segment are
+marked by ``terminated`` / ``truncated``; a ``learn()`` seam is closed by :meth:`close_episodes`.
+"""
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+Obs = np.ndarray | dict[str, np.ndarray]
+TensorObs = th.Tensor | dict[str, th.Tensor]
+
+
+class TrajectorySamples(NamedTuple):
+    """
+    A batch of ``B`` segments of ``T`` steps, time-major.
+
+    ``observations`` holds ``T * B + B + K`` rows: the segment steps (row ``t * B + b``), then the
+    ``B`` bootstrap observations that follow each segment's last step, then the ``K`` terminal
+    observations of the truncated steps (in the order of ``truncated_index``), so that one forward
+    pass evaluates all of them.
+    """
+
+    observations: TensorObs
+    actions: th.Tensor  # (T, B) integers, or (T, B, d)
+    rewards: th.Tensor  # (T, B)
+    terminated: th.Tensor  # (T, B) 1.0 where the episode terminated at t
+    truncated: th.Tensor  # (T, B) 1.0 where the episode was cut (time limit, learn() seam) at t
+    behaviour_stats: th.Tensor  # (T, B, p_mu)
+    truncated_index: th.Tensor  # (K,) flat indices t * B + b of the truncated steps
+
+
+def _map_obs(fn: Any, *obs: Any) -> Any:
+    """Apply ``fn`` to array observations, or key by key to dict observations."""
+    if isinstance(obs[0], dict):
+        return {key: fn(*(o[key] for o in obs)) for key in obs[0]}
+    return fn(*obs)
+
+
+class TrajectoryReplayBuffer(ReplayBuffer):
+    """
+    Episodic trajectory replay buffer storing the behaviour policy mu with every step.
+
+    :param buffer_size: Max number of transitions, over all envs
+    :param observation_space: Observation space
+    :param action_space: Action space
+    :param device: PyTorch device of the sampled tensors
+    :param n_envs: Number of parallel environments
+    :param optimize_memory_usage: Not supported (SB3's variant loses terminal observations): must be False
+    :param handle_timeout_termination: Must be True: truncations are always bootstrapped
+    :param behaviour_dim: Number of mu statistics per step (log-probabilities of every discrete
+        action, or a Gaussian mean and log-std); by default derived from the action space
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        behaviour_dim: int | None = None,
+    ) -> None:
+        if optimize_memory_usage:
+            raise ValueError("optimize_memory_usage=True is not supported: it loses terminal observations")
+        if not handle_timeout_termination:
+            raise ValueError("handle_timeout_termination=False is not supported: truncations are bootstrapped")
+        # BaseBuffer, not ReplayBuffer.__init__: no next-observation array is allocated
+        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.buffer_size = max(buffer_size // n_envs, 1)
+        self.optimize_memory_usage = False
+        self.handle_timeout_termination = True
+        if behaviour_dim is None:
+            behaviour_dim = int(action_space.n) if isinstance(action_space, spaces.Discrete) else 2 * self.action_dim
+        self.behaviour_dim = behaviour_dim
+        self.observations: Obs = self._empty_obs((self.buffer_size, self.n_envs))
+        action_shape = () if isinstance(action_space, spaces.Discrete) else (self.action_dim,)
+        action_dtype = np.int64 if isinstance(action_space, spaces.Discrete) else np.float32
+        self.actions = np.zeros((self.buffer_size, self.n_envs, *action_shape), dtype=action_dtype)
+        self.rewards = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.terminated = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.truncated = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.behaviour_stats = np.zeros((self.buffer_size, self.n_envs, behaviour_dim), dtype=np.float32)
+        #: the observation after the newest step of each env (becomes the next row)
+        self.next_observation: Obs = self._empty_obs((self.n_envs,))
+        #: terminal observations of truncated steps, keyed by (row, env)
+        self.terminal_observations: dict[tuple[int, int], Obs] = {}
+        self._pending_behaviour_stats: np.ndarray | None = None
+
+    def record_behaviour(self, behaviour_stats: np.ndarray) -> None:
+        """
+        Record mu of the step about to be added, for an ``add()`` call without ``behaviour_stats``
+        (SB3's ``_store_transition`` calls ``add`` with the ReplayBuffer signature).
+
+        :param behaviour_stats: ``(n_envs, behaviour_dim)``
+        """
+        self._pending_behaviour_stats = behaviour_stats
+
+    def _empty_obs(self, shape: tuple[int, ...]) -> Obs:
+        space = self.observation_space
+        if isinstance(space, spaces.Dict):
+            return {key: np.zeros((*shape, *sub.shape), dtype=sub.dtype) for key, sub in space.spaces.items()}
+        return np.zeros((*shape, *self.obs_shape), dtype=space.dtype)  # type: ignore[arg-type]
+
+    @property
+    def newest(self) -> int:
+        """Row of the newest stored step."""
+        return (self.pos - 1) % self.buffer_size
+
+    def add(  # type: ignore[override]
+        self,
+        obs: Obs,
+        next_obs: Obs,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+        behaviour_stats: np.ndarray | None = None,
+    ) -> None:
+        """
+        Store one step of every env.
+
+        :param obs: observations ``x_t``, ``(n_envs, ...)``
+        :param next_obs: ``x_{t+1}``, the terminal observation where the episode ended
+        :param action: actions exactly as sampled (Box: in ``[-1, 1]`` space, not clipped)
+        :param reward: rewards ``(n_envs,)``
+        :param done: episode ends ``(n_envs,)``
+        :param infos: per-env infos (``TimeLimit.truncated`` tells truncation from termination)
+        :param behaviour_stats: mu statistics of the acting policy, ``(n_envs, behaviour_dim)``
+        """
+        if behaviour_stats is None:
+            behaviour_stats, self._pending_behaviour_stats = self._pending_behaviour_stats, None
+        if behaviour_stats is None:
+            raise ValueError("TrajectoryReplayBuffer.add needs behaviour_stats (the acting policy mu): pass it or record_behaviour() first")
+        behaviour_stats = np.asarray(behaviour_stats, dtype=np.float32).reshape(self.n_envs, self.behaviour_dim)
+        row = self.pos
+
+        def write(store: np.ndarray, value: np.ndarray) -> None:
+            store[row] = np.asarray(value).reshape(store.shape[1:])
+
+        _map_obs(write, self.observations, obs)
+        self.actions[row] = np.asarray(action).reshape(self.actions.shape[1:])
+        self.rewards[row] = np.asarray(reward).reshape(self.n_envs)
+        done = np.asarray(done, dtype=bool).reshape(self.n_envs)
+        truncated = np.array([bool(d and info.get("TimeLimit.truncated", False)) for d, info in zip(done, infos)])
+        self.terminated[row] = done & ~truncated
+        self.truncated[row] = truncated
+        self.behaviour_stats[row] = behaviour_stats
+        for env_idx in range(self.n_envs):
+            self.terminal_observations.pop((row, env_idx), None)
+            if truncated[env_idx]:
+                self.terminal_observations[(row, env_idx)] = _map_obs(lambda o: np.array(o[env_idx]), next_obs)
+
+        def copy_next(store: np.ndarray, value: np.ndarray) -> None:
+            store[:] = np.asarray(value).reshape(store.shape)
+
+        _map_obs(copy_next, self.next_observation, next_obs)
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
+            self.pos = 0
+
+    def close_episodes(self) -> None:
+        """
+        Mark the open episode of every env as truncated at its newest step (bootstrapped from the
+        observation that followed it). Called when the env is reset outside of an episode end, at
+        the start of ``learn()``: the next stored step does not follow the newest one.
+        """
+        if self.size() == 0:
+            return
+        row = self.newest
+        for env_idx in range(self.n_envs):
+            if not (self.terminated[row, env_idx] or self.truncated[row, env_idx]):
+                self.truncated[row, env_idx] = 1.0
+                self.terminal_observations[(row, env_idx)] = _map_obs(
+                    lambda o: np.array(o[env_idx]), self.next_observation
+                )
+
+    def reset(self) -> None:
+        super().reset()
+        self.terminal_observations = {}
+
+    def can_sample(self, n_steps: int) -> bool:
+        """
+        :param n_steps: segment length
+        :return: whether a segment of ``n_steps`` steps is stored
+        """
+        return self.size() >= n_steps
+
+    def sample(  # type: ignore[override]
+        self, batch_size: int, env: VecNormalize | None = None, n_steps: int = 1
+    ) -> TrajectorySamples:
+        """
+        Sample ``batch_size`` segments of ``n_steps`` consecutive steps of one env each, uniformly
+        over the segments that do not cross the write pointer.
+
+        :param batch_size: number of segments ``B``
+        :param env: VecNormalize to normalise observations and rewards with
+        :param n_steps: segment length ``T``
+        :return: the segments
+        """
+        if not self.can_sample(n_steps):
+            raise ValueError(f"Cannot sample segments of n_steps={n_steps}: only {self.size()} steps per env stored")
+        oldest = self.pos if self.full else 0
+        starts = (oldest + np.random.randint(0, self.size() - n_steps + 1, size=batch_size)) % self.buffer_size
+        env_indices = np.random.randint(0, self.n_envs, size=batch_size)
+        return self._get_segments(starts, env_indices, n_steps, env)
+
+    def latest(self, n_steps: int, env: VecNormalize | None = None) -> TrajectorySamples:
+        """
+        The newest ``n_steps`` steps of every env (the on-policy segment), ``B = n_envs``.
+
+        :param n_steps: segment length ``T``
+        :param env: VecNormalize to normalise observations and rewards with
+        :return: the segments
+        """
+        if not self.can_sample(n_steps):
+            raise ValueError(f"Cannot take the latest n_steps={n_steps}: only {self.size()} steps per env stored")
+        starts = np.full(self.n_envs, (self.pos - n_steps) % self.buffer_size)
+        return self._get_segments(starts, np.arange(self.n_envs), n_steps, env)
+
+    def _get_segments(  # type: ignore[override]
+        self, starts: np.ndarray, env_indices: np.ndarray, n_steps: int, env: VecNormalize | None
+    ) -> TrajectorySamples:
+        # (T, 1) + (1, B) -> (T, B) rows of the segment steps
+        rows = (starts[None, :] + np.arange(n_steps)[:, None]) % self.buffer_size
+        envs = np.broadcast_to(env_indices[None, :], rows.shape)
+        last_rows = rows[-1]
+        follows_newest = last_rows == self.newest
+        next_rows = (last_rows + 1) % self.buffer_size
+        truncated = self.truncated[rows, envs]
+        trunc_t, trunc_b = np.nonzero(truncated)
+        terminal = [self.terminal_observations[(int(rows[t, b]), int(envs[t, b]))] for t, b in zip(trunc_t, trunc_b)]
+
+        def gather(store: np.ndarray, latest: np.ndarray, *terminal_obs: np.ndarray) -> np.ndarray:
+            # (T, B, ...) -> (T * B, ...)
+            steps = store[rows, envs].reshape(-1, *store.shape[2:])
+            bootstrap = np.where(
+                follows_newest.reshape(-1, *([1] * (store.ndim - 2))), latest[env_indices], store[next_rows, env_indices]
+            )
+            return np.concatenate([steps, bootstrap, *(o[None] for o in terminal_obs)], axis=0)
+
+        observations = _map_obs(gather, self.observations, self.next_observation, *terminal)
+        observations = self._normalize_obs(observations, env)  # type: ignore[arg-type]
+        return TrajectorySamples(
+            observations=_map_obs(self.to_torch, observations),
+            actions=self.to_torch(self.actions[rows, envs]),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[rows, envs], env)),
+            terminated=self.to_torch(self.terminated[rows, envs]),
+            truncated=self.to_torch(truncated),
+            behaviour_stats=self.to_torch(self.behaviour_stats[rows, envs]),
+            truncated_index=self.to_torch(trunc_t * len(env_indices) + trunc_b).long(),
+        )
+
+
+class DictTrajectoryReplayBuffer(TrajectoryReplayBuffer):
+    """
+    :class:`TrajectoryReplayBuffer` for ``spaces.Dict`` observations: every key is stored in an
+    array of its own (images stay uint8), and the same segments are sampled key by key.
+    """
+
+    def __init__(self, buffer_size: int, observation_space: spaces.Space, *args: Any, **kwargs: Any) -> None:
+        if not isinstance(observation_space, spaces.Dict):
+            raise ValueError(f"DictTrajectoryReplayBuffer needs a Dict observation space, got {observation_space}")
+        super().__init__(buffer_size, observation_space, *args, **kwargs)

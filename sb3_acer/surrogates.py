@@ -1,0 +1,108 @@
+"""
+Pure functions for ACER's truncated importance sampling with bias correction.
+
+Each function returns per-row *surrogate objectives*: scalars whose gradient w.r.t. the policy's
+log-probabilities (and through them w.r.t. the distribution statistics ``phi``) is the ACER
+policy-gradient estimate ``g`` of one state. Every weight and advantage is a constant (detached).
+
+Notation (Wang et al., 2017, arXiv:1611.01224), one row per state ``x_t``:
+
+==========================================  ==============================  ========
+paper                                       code                            where
+==========================================  ==============================  ========
+rho_t = pi(a_t|x_t) / mu(a_t|x_t)           ``importance_ratio``            eq. 3
+min(c, rho_t)                               ``truncated_weight``            eq. 9
+[1 - c / rho_t(a)]_+                        ``correction_weight``           eq. 9
+Q^ret(x_t, a_t) - V(x_t)                    ``q_ret - values``              eq. 9
+Q(x_t, a) - V(x_t), exact sum over a        ``q_values - values``           eq. 9
+Q^opc(x_t, a_t) - V(x_t)                    ``q_opc - values``              eq. 16
+a'_t ~ pi(.|x_t), rho'_t, Q~(x_t, a'_t)     ``*_sampled``                   eq. 16
+==========================================  ==============================  ========
+"""
+
+from typing import NamedTuple
+
+import torch as th
+
+from sb3_acer.targets import importance_ratio
+
+
+class PolicySurrogate(NamedTuple):
+    """Per-row surrogate objectives: ``truncated + correction`` has gradient ``g`` (eq. 9 / 16)."""
+
+    truncated: th.Tensor
+    correction: th.Tensor
+    truncated_weight: th.Tensor
+
+
+def discrete_policy_surrogate(
+    log_probs: th.Tensor,
+    behaviour_log_probs: th.Tensor,
+    actions: th.Tensor,
+    q_ret: th.Tensor,
+    q_values: th.Tensor,
+    truncation_clip: float,
+) -> PolicySurrogate:
+    """
+    Discrete ACER policy gradient with the exact-sum bias correction (eq. 9)::
+
+        g = min(c, rho_t) grad log pi(a_t) (Q^ret_t - V_t)
+          + sum_a [1 - c / rho_t(a)]_+ pi(a) grad log pi(a) (Q(x_t, a) - V_t)
+
+    with ``V_t = sum_a pi(a) Q(x_t, a)``.
+
+    :param log_probs: ``log pi(.|x_t)``, ``(N, n_actions)``, carries the gradient
+    :param behaviour_log_probs: ``log mu(.|x_t)``, ``(N, n_actions)``
+    :param actions: taken actions ``a_t``, ``(N,)`` (integers)
+    :param q_ret: Retrace targets, ``(N,)``
+    :param q_values: ``Q(x_t, .)``, ``(N, n_actions)``
+    :param truncation_clip: ``c`` >= 0
+    :return: per-row surrogates ``(N,)`` and the truncated weights ``min(c, rho_t)``
+    """
+    actions = actions.long().view(-1, 1)
+    probs = log_probs.detach().exp()
+    q_values = q_values.detach()
+    values = (probs * q_values).sum(dim=-1)
+    ratios = importance_ratio(log_probs, behaviour_log_probs)  # (N, n_actions)
+    truncated_weight = th.clamp(ratios.gather(1, actions).squeeze(1), max=truncation_clip)
+    log_prob_taken = log_probs.gather(1, actions).squeeze(1)
+    truncated = truncated_weight * log_prob_taken * (q_ret.detach() - values)
+    # [1 - c / rho]_+ = [(rho - c) / rho]_+ ; c / rho stays finite since rho is clamped in log space
+    correction_weight = th.clamp(1.0 - truncation_clip / ratios, min=0.0) * probs
+    correction = (correction_weight * log_probs * (q_values - values.unsqueeze(1))).sum(dim=-1)
+    return PolicySurrogate(truncated, correction, truncated_weight)
+
+
+def continuous_policy_surrogate(
+    log_prob_taken: th.Tensor,
+    behaviour_log_prob_taken: th.Tensor,
+    q_opc: th.Tensor,
+    log_prob_sampled: th.Tensor,
+    behaviour_log_prob_sampled: th.Tensor,
+    q_sampled: th.Tensor,
+    values: th.Tensor,
+    truncation_clip: float,
+) -> PolicySurrogate:
+    """
+    Continuous ACER policy gradient with the one-sample bias correction (eq. 16)::
+
+        g = min(c, rho_t) grad log pi(a_t) (Q^opc_t - V_t)
+          + [1 - c / rho'_t]_+ (Q~(x_t, a'_t) - V_t) grad log pi(a'_t),    a'_t ~ pi(.|x_t)
+
+    :param log_prob_taken: ``log pi(a_t|x_t)``, ``(N,)``, carries the gradient
+    :param behaviour_log_prob_taken: ``log mu(a_t|x_t)``, ``(N,)``
+    :param q_opc: Q_opc targets, ``(N,)``
+    :param log_prob_sampled: ``log pi(a'_t|x_t)``, ``(N,)``, carries the gradient
+    :param behaviour_log_prob_sampled: ``log mu(a'_t|x_t)``, ``(N,)``
+    :param q_sampled: ``Q~(x_t, a'_t)``, ``(N,)``
+    :param values: ``V(x_t)``, ``(N,)``
+    :param truncation_clip: ``c`` >= 0
+    :return: per-row surrogates ``(N,)`` and the truncated weights ``min(c, rho_t)``
+    """
+    values = values.detach()
+    truncated_weight = th.clamp(importance_ratio(log_prob_taken, behaviour_log_prob_taken), max=truncation_clip)
+    truncated = truncated_weight * log_prob_taken * (q_opc.detach() - values)
+    ratio_sampled = importance_ratio(log_prob_sampled, behaviour_log_prob_sampled)
+    correction_weight = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0)
+    correction = correction_weight * log_prob_sampled * (q_sampled.detach() - values)
+    return PolicySurrogate(truncated, correction, truncated_weight)

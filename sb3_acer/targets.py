@@ -1,0 +1,95 @@
+"""
+Pure functions for ACER's value targets: importance ratios and Retrace / Q_opc.
+
+Notation (Wang et al., 2017, arXiv:1611.01224), all tensors time-major ``(T, B)``:
+
+================================  ==========================  ===========================
+paper                             code                        where
+================================  ==========================  ===========================
+rho_t = pi(a_t|x_t)/mu(a_t|x_t)   ``importance_ratio``        eq. 3, computed in log space
+rho_bar_t = min(c, rho_t)         ``min(c, rho)``             eq. 7-9 (truncated weight)
+c_t (trace) = min(1, rho_t)       ``traces``                  eq. 5, discrete
+c_t = min(1, rho_t ** (1/d))      ``traces``                  Algorithm 3, continuous
+Q^ret(x_t, a_t)                   ``retrace_targets``         eq. 5
+Q^opc(x_t, a_t)                   ``retrace_targets``, unit   eq. 21 (traces all ones)
+                                  traces
+V(x_{t+1})                        ``next_values``             bootstrap value
+Q(x_t, a_t) or Q~(x_t, a_t)       ``q_taken``                 critic at the taken action
+================================  ==========================  ===========================
+"""
+
+import torch as th
+
+#: Log-ratios are clamped to [-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP] before ``exp``, so that
+#: rho, c / rho and products with them stay finite even for near-deterministic policies.
+LOG_RATIO_CLAMP = 20.0
+
+
+def importance_ratio(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.Tensor:
+    """
+    Importance ratio ``pi(a|x) / mu(a|x)`` computed in log space.
+
+    The log-ratio is clamped to ``[-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP]`` before the exponential,
+    never the probabilities: a near-deterministic policy gives a large but finite ratio, not NaN.
+
+    :param log_prob: ``log pi(a|x)`` (any shape)
+    :param behaviour_log_prob: ``log mu(a|x)`` (same shape)
+    :return: the ratio ``rho``, same shape, no gradient
+    """
+    log_ratio = (log_prob - behaviour_log_prob).detach()
+    return th.exp(log_ratio.clamp(-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP))
+
+
+def retrace_traces(ratio: th.Tensor, action_dim: int = 1) -> th.Tensor:
+    """
+    Retrace trace coefficients: ``min(1, rho)`` (discrete, eq. 5) or ``min(1, rho ** (1/d))``
+    (continuous, Algorithm 3, with ``d`` the number of action dimensions).
+
+    :param ratio: importance ratios ``rho`` (any shape)
+    :param action_dim: ``d``; 1 for discrete actions
+    :return: the traces, same shape
+    """
+    if action_dim < 1:
+        raise ValueError(f"action_dim must be >= 1, got {action_dim}")
+    return th.clamp(ratio ** (1.0 / action_dim), max=1.0)
+
+
+def retrace_targets(
+    rewards: th.Tensor,
+    next_values: th.Tensor,
+    q_taken: th.Tensor,
+    traces: th.Tensor,
+    ends: th.Tensor,
+    gamma: float,
+) -> th.Tensor:
+    """
+    Retrace targets (eq. 5, the backward loop of Algorithms 2 and 3) over a segment:
+
+    ``q_ret[t] = rewards[t] + gamma * next_values[t]
+    + gamma * (1 - ends[t]) * traces[t+1] * (q_ret[t+1] - q_taken[t+1])``
+
+    with no correction term at ``t = T - 1``. With ``traces`` all ones this is Q_opc (eq. 21).
+
+    :param rewards: ``r_t``, shape ``(T, B)``
+    :param next_values: ``V(x_{t+1})``: 0 where the episode terminated at ``t``, V of the terminal
+        observation where it was truncated at ``t``, V of the next observation otherwise; ``(T, B)``
+    :param q_taken: ``Q(x_t, a_t)`` (continuous: ``Q~(x_t, a_t)``), ``(T, B)``
+    :param traces: ``c_t``, ``(T, B)``
+    :param ends: 1.0 where the episode ended (terminated or truncated) at ``t``, ``(T, B)``
+    :param gamma: discount factor
+    :return: the targets ``q_ret``, ``(T, B)``, without gradient
+    """
+    shapes = {t.shape for t in (rewards, next_values, q_taken, traces, ends)}
+    if len(shapes) != 1 or rewards.dim() != 2:
+        raise ValueError(f"retrace_targets expects tensors of one shape (T, B), got {sorted(map(tuple, shapes))}")
+    rewards, next_values, q_taken, traces, ends = (
+        t.detach() for t in (rewards, next_values, q_taken, traces, ends)
+    )
+    n_steps = rewards.shape[0]
+    q_ret = th.empty_like(rewards)
+    # traces[t+1] * (q_ret[t+1] - q_taken[t+1]); zero beyond the segment
+    correction = th.zeros_like(rewards[0])
+    for step in reversed(range(n_steps)):
+        q_ret[step] = rewards[step] + gamma * next_values[step] + gamma * (1.0 - ends[step]) * correction
+        correction = traces[step] * (q_ret[step] - q_taken[step])
+    return q_ret
