@@ -80,7 +80,8 @@ class ACER(OffPolicyAlgorithm):
     :param average_decay: Decay ``alpha`` of the average policy network, ``theta_a <- alpha theta_a + (1 - alpha) theta``
     :param n_sdn_samples: Number of samples ``n`` of the stochastic dueling network (Box actions)
     :param action_noise: Not supported: ACER acts with its stochastic policy, which is the recorded mu
-    :param replay_buffer_class: Replay buffer class (a ``TrajectoryReplayBuffer``), chosen from the observation space by default
+    :param replay_buffer_class: Replay buffer class (a ``TrajectoryReplayBuffer``); by default chosen from the
+        observation space
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param stats_window_size: Window size for the rollout logging, in episodes
     :param tensorboard_log: The log location for tensorboard (if None, no logging)
@@ -201,8 +202,9 @@ class ACER(OffPolicyAlgorithm):
                 n_envs=self.n_envs,
                 **self.replay_buffer_kwargs,
             )
-        self.policy = self.policy_class(self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs)
-        self.policy = self.policy.to(self.device)
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        ).to(self.device)
         self._convert_train_freq()
         self._last_behaviour_stats: np.ndarray | None = None
 
@@ -224,8 +226,8 @@ class ACER(OffPolicyAlgorithm):
         self._last_behaviour_stats = behaviour_stats.cpu().numpy()
         buffer_actions = actions.cpu().numpy()
         if isinstance(self.action_space, spaces.Box):
-            env_actions = self.policy.unscale_action(np.clip(buffer_actions, -1.0, 1.0)).astype(self.action_space.dtype)
-            return env_actions.reshape(n_envs, *self.action_space.shape), buffer_actions
+            clipped = np.clip(buffer_actions, -1.0, 1.0).reshape(n_envs, *self.action_space.shape)
+            return self.policy.unscale_action(clipped).astype(self.action_space.dtype), buffer_actions
         return buffer_actions, buffer_actions
 
     def _store_transition(
@@ -253,7 +255,9 @@ class ACER(OffPolicyAlgorithm):
         learning_starts: int = 0,
         log_interval: int | None = None,
     ) -> RolloutReturn:
-        rollout = super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval)
+        rollout = super().collect_rollouts(
+            env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+        )
         if not rollout.continue_training:
             # A callback stopped training after env.step() and before the step was stored: the env
             # is past the stored data. Close the open episodes; the next learn() resets the env.
@@ -353,21 +357,25 @@ class ACER(OffPolicyAlgorithm):
         loss.backward()
         grad_norm = th.nn.utils.clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
         with th.no_grad():
-            values = th.stack(
-                [
-                    -surrogate.truncated.mean(),
-                    -surrogate.correction.mean(),
-                    critic_loss,
-                    entropy.mean(),
-                    surrogate.truncated_weight.mean(),
-                    (ratio > self.truncation_clip).float().mean(),
-                    kl.mean(),
-                    (g - z).norm(dim=-1).mean(),
-                    _explained_variance(q_taken.flatten(), q_ret.flatten()),
-                    grad_norm,
-                    q_ret.mean(),
-                ]
-            ).cpu().numpy()
+            values = (
+                th.stack(
+                    [
+                        -surrogate.truncated.mean(),
+                        -surrogate.correction.mean(),
+                        critic_loss,
+                        entropy.mean(),
+                        surrogate.truncated_weight.mean(),
+                        (ratio > self.truncation_clip).float().mean(),
+                        kl.mean(),
+                        (g - z).norm(dim=-1).mean(),
+                        _explained_variance(q_taken.flatten(), q_ret.flatten()),
+                        grad_norm,
+                        q_ret.mean(),
+                    ]
+                )
+                .cpu()
+                .numpy()
+            )
         non_finite = [name for name, value in zip(DIAGNOSTICS, values) if not np.isfinite(value)]
         if non_finite:
             raise ValueError(
@@ -410,7 +418,9 @@ class ACER(OffPolicyAlgorithm):
         behaviour_log_probs = batch.behaviour_stats.view(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
         log_probs = F.log_softmax(phi, dim=-1)
         q_taken = q_values.gather(1, actions.unsqueeze(1)).squeeze(1)
-        ratio = importance_ratio(log_probs.gather(1, actions.unsqueeze(1)), behaviour_log_probs.gather(1, actions.unsqueeze(1)))
+        ratio = importance_ratio(
+            log_probs.gather(1, actions.unsqueeze(1)), behaviour_log_probs.gather(1, actions.unsqueeze(1))
+        )
         ratio = ratio.squeeze(1)
         next_values = self._next_values(values_all[:n_rows].view(n_steps, n_seg), values_all[n_rows:], batch)
         q_ret = retrace_targets(
@@ -488,14 +498,26 @@ def _check_arguments(
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
         (isinstance(n_steps, (int, np.integer)) and n_steps >= 1, f"n_steps must be an integer >= 1, got {n_steps!r}"),
-        (isinstance(batch_size, (int, np.integer)) and batch_size >= 1, f"batch_size must be an integer >= 1, got {batch_size!r}"),
+        (
+            isinstance(batch_size, (int, np.integer)) and batch_size >= 1,
+            f"batch_size must be an integer >= 1, got {batch_size!r}",
+        ),
         (np.isfinite(replay_ratio) and replay_ratio >= 0, f"replay_ratio must be >= 0, got {replay_ratio!r}"),
         (replay_start >= 0, f"replay_start must be >= 0, got {replay_start!r}"),
         (np.isfinite(truncation_clip) and truncation_clip >= 0, f"truncation_clip (c) must be >= 0, got {truncation_clip!r}"),
-        (np.isfinite(trust_region_delta) and trust_region_delta > 0, f"trust_region_delta must be > 0, got {trust_region_delta!r}"),
+        (
+            np.isfinite(trust_region_delta) and trust_region_delta > 0,
+            f"trust_region_delta must be > 0, got {trust_region_delta!r}",
+        ),
         (0.0 <= average_decay <= 1.0, f"average_decay (alpha) must be in [0, 1], got {average_decay!r}"),
-        (isinstance(n_sdn_samples, (int, np.integer)) and n_sdn_samples >= 1, f"n_sdn_samples must be an integer >= 1, got {n_sdn_samples!r}"),
-        (action_noise is None, f"ACER acts with its stochastic policy (the recorded mu): action_noise must be None, got {action_noise!r}"),
+        (
+            isinstance(n_sdn_samples, (int, np.integer)) and n_sdn_samples >= 1,
+            f"n_sdn_samples must be an integer >= 1, got {n_sdn_samples!r}",
+        ),
+        (
+            action_noise is None,
+            f"ACER acts with its stochastic policy (the recorded mu): action_noise must be None, got {action_noise!r}",
+        ),
     ]
     for ok, message in checks:
         if not ok:

@@ -50,6 +50,11 @@ def _map_obs(fn: Any, *obs: Any) -> Any:
     return fn(*obs)
 
 
+def _env_obs(obs: Obs, env_idx: int, store: Obs) -> Obs:
+    """A copy of the observation of one env, shaped like a row of ``store`` ``(rows, n_envs, ...)``."""
+    return _map_obs(lambda o, st: np.array(o[env_idx]).reshape(st.shape[2:]), obs, store)
+
+
 class TrajectoryReplayBuffer(ReplayBuffer):
     """
     Episodic trajectory replay buffer storing the behaviour policy mu with every step.
@@ -88,7 +93,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         if behaviour_dim is None:
             behaviour_dim = int(action_space.n) if isinstance(action_space, spaces.Discrete) else 2 * self.action_dim
         self.behaviour_dim = behaviour_dim
-        self.observations: Obs = self._empty_obs((self.buffer_size, self.n_envs))
+        self.observations: Obs = self._empty_obs((self.buffer_size, self.n_envs))  # type: ignore[assignment]
         action_shape = () if isinstance(action_space, spaces.Discrete) else (self.action_dim,)
         action_dtype = np.int64 if isinstance(action_space, spaces.Discrete) else np.float32
         self.actions = np.zeros((self.buffer_size, self.n_envs, *action_shape), dtype=action_dtype)
@@ -114,7 +119,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
     def _empty_obs(self, shape: tuple[int, ...]) -> Obs:
         space = self.observation_space
         if isinstance(space, spaces.Dict):
-            return {key: np.zeros((*shape, *sub.shape), dtype=sub.dtype) for key, sub in space.spaces.items()}
+            return {key: np.zeros((*shape, *(sub.shape or ())), dtype=sub.dtype) for key, sub in space.spaces.items()}
         return np.zeros((*shape, *self.obs_shape), dtype=space.dtype)  # type: ignore[arg-type]
 
     @property
@@ -146,7 +151,9 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         if behaviour_stats is None:
             behaviour_stats, self._pending_behaviour_stats = self._pending_behaviour_stats, None
         if behaviour_stats is None:
-            raise ValueError("TrajectoryReplayBuffer.add needs behaviour_stats (the acting policy mu): pass it or record_behaviour() first")
+            raise ValueError(
+                "TrajectoryReplayBuffer.add needs behaviour_stats (the acting policy mu): pass it or record_behaviour() first"
+            )
         behaviour_stats = np.asarray(behaviour_stats, dtype=np.float32).reshape(self.n_envs, self.behaviour_dim)
         row = self.pos
 
@@ -164,7 +171,8 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         for env_idx in range(self.n_envs):
             self.terminal_observations.pop((row, env_idx), None)
             if truncated[env_idx]:
-                self.terminal_observations[(row, env_idx)] = _map_obs(lambda o: np.array(o[env_idx]), next_obs)
+                # reshaped like a stored row: a Discrete observation comes as () per env, is stored as (1,)
+                self.terminal_observations[(row, env_idx)] = _env_obs(next_obs, env_idx, self.observations)
 
         def copy_next(store: np.ndarray, value: np.ndarray) -> None:
             store[:] = np.asarray(value).reshape(store.shape)
@@ -187,9 +195,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         for env_idx in range(self.n_envs):
             if not (self.terminated[row, env_idx] or self.truncated[row, env_idx]):
                 self.truncated[row, env_idx] = 1.0
-                self.terminal_observations[(row, env_idx)] = _map_obs(
-                    lambda o: np.array(o[env_idx]), self.next_observation
-                )
+                self.terminal_observations[(row, env_idx)] = _env_obs(self.next_observation, env_idx, self.observations)
 
     def reset(self) -> None:
         super().reset()

@@ -19,6 +19,7 @@ depends on; it lives inside the policy, so ``state_dict()``, save/load and ``.to
 """
 
 import copy
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -162,7 +163,7 @@ class ACERPolicy(BasePolicy):
             gains = {self.features_extractor: np.sqrt(2), self.mlp_extractor: np.sqrt(2), self.action_net: 0.01}
             gains.update({head: 1.0 for head in critic_heads})
             for module, gain in gains.items():
-                module.apply(lambda m, gain=gain: self.init_weights(m, gain=gain))
+                module.apply(partial(self.init_weights, gain=gain))
         self.average_policy = AveragePolicy(
             self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std
         )
@@ -390,13 +391,20 @@ class ACERPolicy(BasePolicy):
 
         :param decay: ``alpha`` in [0, 1]
         """
-        online = [
+        online: list[th.Tensor] = [
             *self.features_extractor.parameters(),
             *self.mlp_extractor.policy_net.parameters(),
             *self.action_net.parameters(),
             *([] if self.log_std is None else [self.log_std]),
         ]
-        average = list(self.average_policy.parameters())
+        avg = self.average_policy
+        # same order as ``online`` (``parameters()`` would list avg.log_std, a direct parameter, first)
+        average: list[th.Tensor] = [
+            *avg.features_extractor.parameters(),
+            *avg.policy_net.parameters(),
+            *avg.action_net.parameters(),
+            *([] if avg.log_std is None else [avg.log_std]),
+        ]
         with th.no_grad():
             th._foreach_lerp_(average, online, 1.0 - decay)
 
@@ -416,17 +424,21 @@ def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -
 class ACERCnnPolicy(ACERPolicy):
     """ACER policy with SB3's NatureCNN features extractor (images)."""
 
-    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = NatureCNN, **kwargs: Any) -> None:
-        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+    def __init__(
+        self, observation_space: spaces.Space, action_space: spaces.Space, lr_schedule: Schedule, **kwargs: Any
+    ) -> None:
+        kwargs.setdefault("features_extractor_class", NatureCNN)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
 
 class ACERMultiInputPolicy(ACERPolicy):
     """ACER policy with SB3's CombinedExtractor (``spaces.Dict`` observations)."""
 
     def __init__(
-        self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor, **kwargs: Any
+        self, observation_space: spaces.Space, action_space: spaces.Space, lr_schedule: Schedule, **kwargs: Any
     ) -> None:
-        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+        kwargs.setdefault("features_extractor_class", CombinedExtractor)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
 
 MlpPolicy = ACERPolicy

@@ -1,0 +1,590 @@
+#!/usr/bin/env python
+"""
+Benchmark ACER against Stable-Baselines3 peers with RL Zoo tuned hyperparameters, in one command.
+
+Sample efficiency (JSONL of runs, ``table.md``, one learning-curve PNG per env)::
+
+    python scripts/benchmark.py --envs CartPole-v1 Pendulum-v1 --algos acer ppo a2c dqn sac \
+        --seeds 0 1 2 --timesteps 100000 --out benchmark_results/
+
+Peers read their hyperparameters from the installed ``rl_zoo3`` package (``hyperparams/{algo}.yml``),
+ACER from this repository's ``hyperparams/acer.yml`` (same zoo format). Every (env, algo, seed) run
+uses the same budget and seed, in a fresh worker process (``--workers``) with one torch thread.
+Pairs without a zoo entry or with an incompatible action space (DQN on Box, SAC on Discrete) are skipped.
+
+Throughput (ACER ``replay_ratio=4`` against A2C, CartPole-v1, 8 envs, ``n_steps=20``)::
+
+    python scripts/benchmark.py --throughput --timesteps 50000 --out benchmark_results/
+"""
+
+import argparse
+import copy
+import json
+import multiprocessing as mp
+import os
+import resource
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import rl_zoo3
+import rl_zoo3.import_envs  # registers the zoo extra envs
+import torch as th
+import yaml
+from gymnasium import spaces
+from rl_zoo3.utils import ALGOS, SimpleLinearSchedule, get_wrapper_class
+from stable_baselines3 import A2C, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize, VecTransposeImage, unwrap_vec_normalize
+from torch import nn
+from tqdm import tqdm
+
+from sb3_acer import ACER
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_THRESHOLDS = {"CartPole-v1": 475.0, "Pendulum-v1": -250.0, "Acrobot-v1": -100.0, "LunarLander-v3": 200.0}
+WINDOW = 10  # episodes in the moving mean of training returns (threshold and curves)
+SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+EXPRESSION_KEYS = ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs")
+DROPPED_KEYS = ("callback", "monitor_kwargs")  # zoo training extras that do not change the algorithm
+DISCRETE_ONLY, BOX_ONLY = {"dqn", "qrdqn"}, {"sac", "td3", "ddpg", "tqc", "crossq"}
+
+
+@dataclass
+class RunSpec:
+    """One (env, algo, seed) run."""
+
+    env_id: str
+    algo: str
+    seed: int
+    timesteps: int
+    threshold: float | None
+    eval_episodes: int
+    device: str
+    acer_yml: str
+
+
+@dataclass
+class Setup:
+    """Zoo hyperparameters split into constructor kwargs and env-building settings."""
+
+    kwargs: dict[str, Any]
+    n_envs: int = 1
+    normalize: dict[str, Any] | None = None
+    frame_stack: int | None = None
+    env_wrapper: Any = None
+    vec_env_wrapper: Any = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------- hyperparameters
+
+
+def yaml_path(algo: str, acer_yml: str) -> Path:
+    """The zoo-format YAML an algorithm reads its hyperparameters from."""
+    return Path(acer_yml) if algo == "acer" else Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
+
+
+def is_atari(env_id: str) -> bool:
+    """Whether the env is an ALE game (it then uses the YAML's ``atari`` entry)."""
+    return "AtariEnv" in str(gym.spec(env_id).entry_point)
+
+
+def raw_hyperparams(algo: str, env_id: str, acer_yml: str) -> dict[str, Any] | None:
+    """The YAML entry of ``env_id`` (or ``atari``), or None if the file or the entry is missing."""
+    path = yaml_path(algo, acer_yml)
+    if not path.exists():
+        return None
+    entries = yaml.safe_load(path.read_text()) or {}
+    key = env_id if env_id in entries else ("atari" if is_atari(env_id) and "atari" in entries else None)
+    return None if key is None else dict(entries[key])
+
+
+def _expression(text: str) -> Any:
+    """Evaluate a zoo python-expression string (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``)."""
+    return eval(
+        text, {"nn": nn, "th": th, "torch": th, "np": np, "RMSpropTFLike": RMSpropTFLike, "HerReplayBuffer": HerReplayBuffer}
+    )
+
+
+def _schedule(value: float | str) -> float | SimpleLinearSchedule:
+    """``"lin_7e-4"`` -> linear schedule from 7e-4 to 0; ``"1e-3"`` or 1e-3 -> constant."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        return SimpleLinearSchedule(float(value[len("lin_") :]))
+    return float(value)
+
+
+def preprocess(raw: dict[str, Any]) -> Setup:
+    """Apply the RL Zoo conventions (schedules, ``normalize``, wrappers, expressions) to a YAML entry."""
+    hp = dict(raw)
+    hp.pop("n_timesteps", None)
+    for key in DROPPED_KEYS:
+        hp.pop(key, None)
+    setup = Setup(kwargs=hp, n_envs=int(hp.pop("n_envs", 1)), frame_stack=hp.pop("frame_stack", None))
+    setup.env_kwargs = hp.pop("env_kwargs", None) or {}
+    setup.env_wrapper = get_wrapper_class(hp)
+    setup.vec_env_wrapper = get_wrapper_class(hp, "vec_env_wrapper")
+    hp.pop("env_wrapper", None)
+    hp.pop("vec_env_wrapper", None)
+    normalize = hp.pop("normalize", False)
+    if isinstance(normalize, str):
+        normalize = _expression(normalize)
+    if normalize:
+        setup.normalize = dict(normalize) if isinstance(normalize, dict) else {}
+        if "gamma" in hp:
+            setup.normalize["gamma"] = hp["gamma"]
+    for key in SCHEDULE_KEYS:
+        if key in hp and not (isinstance(hp[key], (int, float)) and hp[key] < 0):
+            hp[key] = _schedule(hp[key])
+    for key in EXPRESSION_KEYS:
+        if isinstance(hp.get(key), str):
+            hp[key] = _expression(hp[key])
+    if isinstance(hp.get("train_freq"), list):
+        hp["train_freq"] = tuple(hp["train_freq"])
+    return setup
+
+
+def incompatibility(algo: str, env_id: str) -> str | None:
+    """Why ``algo`` cannot run on ``env_id``'s action space, or None."""
+    needed = spaces.Discrete if algo in DISCRETE_ONLY else spaces.Box if algo in BOX_ONLY else None
+    action_space = gym.make(env_id).action_space
+    if needed is not None and not isinstance(action_space, needed):
+        return f"{algo} needs {needed.__name__} actions, {env_id} has {type(action_space).__name__}"
+    return None
+
+
+def algo_class(algo: str) -> type[BaseAlgorithm]:
+    """ACER, or the zoo's class for a peer name."""
+    return ACER if algo == "acer" else ALGOS[algo]
+
+
+# ---------------------------------------------------------------------- envs and model
+
+
+def make_env(env_id: str, setup: Setup, seed: int, evaluation: bool = False) -> VecEnv:
+    """Monitor-wrapped vec env with the zoo wrappers; the eval env has 1 env and a frozen VecNormalize."""
+    env = make_vec_env(
+        env_id,
+        n_envs=1 if evaluation else setup.n_envs,
+        seed=seed,
+        env_kwargs=setup.env_kwargs,
+        wrapper_class=setup.env_wrapper,
+    )
+    if setup.vec_env_wrapper is not None:
+        env = setup.vec_env_wrapper(env)
+    if setup.normalize is not None:
+        kwargs = {**setup.normalize, **({"training": False, "norm_reward": False} if evaluation else {})}
+        env = VecNormalize(env, **kwargs)
+    if setup.frame_stack:
+        env = VecFrameStack(env, int(setup.frame_stack))
+    space = env.observation_space
+    if is_image_space(space) and not is_image_space_channels_first(space):  # type: ignore[arg-type]
+        env = VecTransposeImage(env)
+    return env
+
+
+def _action_noise(hp: dict[str, Any], env: VecEnv) -> None:
+    """Replace the zoo's ``noise_type``/``noise_std`` (TD3, DDPG) with an ``action_noise`` object."""
+    noise_type, noise_std = hp.pop("noise_type", None), hp.pop("noise_std", 0.1)
+    if noise_type is None:
+        return
+    n_actions = env.action_space.shape[0]  # type: ignore[index]
+    mean, sigma = np.zeros(n_actions), noise_std * np.ones(n_actions)
+    noise_cls = OrnsteinUhlenbeckActionNoise if "ornstein" in noise_type else NormalActionNoise
+    hp["action_noise"] = noise_cls(mean=mean, sigma=sigma)
+
+
+def build_model(spec: RunSpec, setup: Setup, env: VecEnv) -> BaseAlgorithm:
+    """The algorithm with its tuned constructor kwargs, seeded, on ``spec.device``."""
+    kwargs = dict(setup.kwargs)
+    _action_noise(kwargs, env)
+    policy = kwargs.pop("policy", "MlpPolicy")
+    return algo_class(spec.algo)(policy, env, seed=spec.seed, device=spec.device, verbose=0, **kwargs)
+
+
+class CurveCallback(BaseCallback):
+    """Record every finished training episode's return with ``num_timesteps`` (from Monitor's ``info["episode"]``)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.steps: list[int] = []
+        self.returns: list[float] = []
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            if "episode" in info:
+                self.steps.append(int(self.num_timesteps))
+                self.returns.append(float(info["episode"]["r"]))
+        return True
+
+
+def moving_mean(returns: list[float], window: int = WINDOW) -> np.ndarray:
+    """Mean of the last ``window`` returns (fewer at the start) after each episode."""
+    cumsum = np.cumsum(np.concatenate([[0.0], np.asarray(returns, dtype=float)]))
+    ends = np.arange(1, len(returns) + 1)
+    starts = np.maximum(ends - window, 0)
+    return (cumsum[ends] - cumsum[starts]) / (ends - starts)
+
+
+def steps_to_threshold(steps: list[int], returns: list[float], threshold: float | None) -> int | None:
+    """First ``num_timesteps`` at which the mean of the last ``WINDOW`` (a full window) returns reaches the threshold."""
+    if threshold is None or len(returns) < WINDOW:
+        return None
+    reached = np.flatnonzero(moving_mean(returns)[WINDOW - 1 :] >= threshold)
+    return int(steps[reached[0] + WINDOW - 1]) if reached.size else None
+
+
+def evaluate(model: BaseAlgorithm, spec: RunSpec, setup: Setup) -> tuple[float, float]:
+    """Deterministic evaluation on a separate env with the same wrappers (VecNormalize obs stats copied, frozen)."""
+    eval_env = make_env(spec.env_id, setup, spec.seed + 10_000, evaluation=True)
+    train_norm = model.get_vec_normalize_env()
+    eval_norm = unwrap_vec_normalize(eval_env)
+    if train_norm is not None and eval_norm is not None:
+        eval_norm.obs_rms = copy.deepcopy(train_norm.obs_rms)
+    mean, std = evaluate_policy(model, eval_env, n_eval_episodes=spec.eval_episodes, deterministic=True)
+    eval_env.close()
+    assert isinstance(mean, float) and isinstance(std, float)  # not return_episode_rewards
+    return float(mean), float(std)
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Train and evaluate one run (the worker's entry point); failures come back as a record with ``error``."""
+    th.set_num_threads(1)
+    record: dict[str, Any] = {"env": spec.env_id, "algo": spec.algo, "seed": spec.seed, "device": spec.device}
+    try:
+        raw = raw_hyperparams(spec.algo, spec.env_id, spec.acer_yml)
+        assert raw is not None, f"no hyperparameters for {spec.env_id} in {yaml_path(spec.algo, spec.acer_yml)}"
+        setup = preprocess(raw)
+        env = make_env(spec.env_id, setup, spec.seed)
+        model = build_model(spec, setup, env)
+        curve = CurveCallback()
+        start = time.perf_counter()
+        model.learn(spec.timesteps, callback=curve)
+        wall = time.perf_counter() - start
+        eval_mean, eval_std = evaluate(model, spec, setup)
+        record.update(
+            device=str(model.device),
+            timesteps=int(model.num_timesteps),
+            budget=spec.timesteps,
+            n_envs=setup.n_envs,
+            hyperparams=raw,
+            eval_mean=eval_mean,
+            eval_std=eval_std,
+            threshold=spec.threshold,
+            steps_to_threshold=steps_to_threshold(curve.steps, curve.returns, spec.threshold),
+            wall_s=wall,
+            steps_per_s=model.num_timesteps / wall,
+            peak_mem_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            curve_steps=curve.steps,
+            curve_returns=[round(r, 4) for r in curve.returns],
+        )
+        env.close()
+    except Exception as error:  # a failed run must not stop the others
+        record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=3)}"
+    return record
+
+
+# ---------------------------------------------------------------------- planning and running
+
+
+def threshold_for(env_id: str, overrides: dict[str, float]) -> float | None:
+    """``--threshold`` override, else the default table, else the env spec's ``reward_threshold``."""
+    return overrides.get(env_id, DEFAULT_THRESHOLDS.get(env_id, gym.spec(env_id).reward_threshold))
+
+
+def budget_for(env_id: str, args: argparse.Namespace) -> int:
+    """``--timesteps``, else ACER's YAML ``n_timesteps`` for the env."""
+    if args.timesteps is not None:
+        return int(args.timesteps)
+    raw = raw_hyperparams("acer", env_id, args.acer_yml)
+    if raw is None or "n_timesteps" not in raw:
+        sys.exit(f"{env_id} has no n_timesteps in {args.acer_yml}: pass --timesteps")
+    return int(float(raw["n_timesteps"]))
+
+
+def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
+    """Every compatible (env, algo, seed) with tuned hyperparameters; prints what is skipped and why."""
+    overrides = dict(_parse_threshold(text) for text in args.threshold)
+    specs = []
+    for env_id in args.envs:
+        budget = budget_for(env_id, args)
+        for algo in args.algos:
+            reason = incompatibility(algo, env_id)
+            if reason is None and raw_hyperparams(algo, env_id, args.acer_yml) is None:
+                reason = f"no {env_id} entry in {yaml_path(algo, args.acer_yml)}"
+            if reason is not None:
+                print(f"skip {env_id} {algo}: {reason}")
+                continue
+            threshold = threshold_for(env_id, overrides)
+            specs += [
+                RunSpec(env_id, algo, seed, budget, threshold, args.eval_episodes, args.device, args.acer_yml)
+                for seed in args.seeds
+            ]
+    return specs
+
+
+def _result_line(record: dict[str, Any]) -> str:
+    """One line per finished run for the progress display."""
+    head = f"{record['env']:<16} {record['algo']:<5} seed {record['seed']}"
+    if "error" in record:
+        return f"{head}  FAILED {record['error'].splitlines()[0]}"
+    reached = record["steps_to_threshold"]
+    return (
+        f"{head}  eval {record['eval_mean']:9.2f} ± {record['eval_std']:7.2f}  "
+        f"to-threshold {reached if reached is not None else 'not reached':>11}  "
+        f"{record['wall_s']:7.1f} s  {record['steps_per_s']:7.0f} steps/s  {record['peak_mem_mb']:6.0f} MB"
+    )
+
+
+def run_all(specs: list[RunSpec], workers: int, jsonl: Path) -> list[dict[str, Any]]:
+    """Run the specs over worker processes (a fresh process per run), appending each record to ``jsonl``."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    per_run: dict[str, Any] = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
+    records = []
+    with (
+        ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), **per_run) as pool,
+        jsonl.open("w") as sink,
+        tqdm(total=len(specs), desc="runs", unit="run") as bar,
+    ):
+        futures = [pool.submit(run_one, spec) for spec in specs]
+        for future in as_completed(futures):
+            record = future.result()
+            sink.write(json.dumps(record) + "\n")
+            sink.flush()
+            records.append(record)
+            tqdm.write(_result_line(record))
+            bar.update(1)
+    return records
+
+
+# ---------------------------------------------------------------------- report
+
+
+def _median_steps(runs: list[dict[str, Any]]) -> float:
+    """Median steps to threshold over seeds, a seed that never reached it counting as infinite."""
+    return float(np.median([np.inf if r["steps_to_threshold"] is None else r["steps_to_threshold"] for r in runs]))
+
+
+def _ratio(acer: float, peer: float, budget: int) -> str:
+    """ACER/peer ratio of medians; a side that never reached the threshold is bounded by the budget."""
+    if np.isfinite(acer) and np.isfinite(peer):
+        return f"{acer / peer:.2f}"
+    if np.isfinite(acer):
+        return f"< {acer / budget:.2f}"
+    return f"> {budget / peer:.2f}" if np.isfinite(peer) else "n/a"
+
+
+def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
+    """Markdown table of one env: a row per algo, statistics over seeds, ACER/peer ratios."""
+    by_algo = {a: [r for r in runs if r["algo"] == a] for a in algos if any(r["algo"] == a for r in runs)}
+    budget = max(r["budget"] for r in runs)
+    threshold = runs[0]["threshold"]
+    acer = by_algo.get("acer")
+    lines = [
+        f"### {env_id} ({budget:,} steps, threshold {threshold}, device {runs[0]['device']})",
+        "",
+        f"| algo | seeds | final eval (mean ± std over seeds) | steps to {threshold} (median, seeds reached) "
+        "| wall s (median) | steps/s (median) | peak MB (median) | ACER/algo steps to threshold | ACER/algo steps/s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for algo, group in by_algo.items():
+        evals = [r["eval_mean"] for r in group]
+        median_steps = _median_steps(group)
+        reached = sum(r["steps_to_threshold"] is not None for r in group)
+        speed = float(np.median([r["steps_per_s"] for r in group]))
+        steps_text = f"{median_steps:,.0f}" if np.isfinite(median_steps) else "not reached"
+        ratio_steps = ratio_speed = "-"
+        if acer is not None and algo != "acer":
+            ratio_steps = _ratio(_median_steps(acer), median_steps, budget)
+            ratio_speed = f"{np.median([r['steps_per_s'] for r in acer]) / speed:.2f}"
+        lines.append(
+            f"| {algo} | {len(group)} | {np.mean(evals):.1f} ± {np.std(evals):.1f} | {steps_text} ({reached}/{len(group)}) "
+            f"| {np.median([r['wall_s'] for r in group]):.1f} | {speed:.0f} "
+            f"| {np.median([r['peak_mem_mb'] for r in group]):.0f} | {ratio_steps} | {ratio_speed} |"
+        )
+    return "\n".join(lines)
+
+
+def report(records: list[dict[str, Any]], args: argparse.Namespace) -> str:
+    """All env tables, with how they were made."""
+    ok = [r for r in records if "error" not in r]
+    notes = (
+        f"Made with `python scripts/benchmark.py {' '.join(sys.argv[1:])}`. Final eval: deterministic, "
+        f"{args.eval_episodes} episodes on a separate env per seed. Steps to threshold: first env step at which the mean "
+        f"of the last {WINDOW} training episode returns reaches the threshold (a seed that never does counts as "
+        "infinite in the median). Wall time and steps/s: `learn()` only, one torch thread per run, "
+        f"{args.workers} runs in parallel, every algorithm on the same device (`--device {args.device}`; A2C and PPO "
+        "are usually faster on cpu). Peak memory: max RSS of the run's own worker process (a fresh process "
+        "per run, Python and torch included). Ratios below 1 in steps to threshold and above 1 in steps/s favour ACER."
+    )
+    tables = [env_table(env_id, [r for r in ok if r["env"] == env_id], args.algos) for env_id in args.envs]
+    failed = [
+        f"- FAILED {r['env']} {r['algo']} seed {r['seed']}: {r['error'].splitlines()[0]}" for r in records if "error" in r
+    ]
+    return "\n\n".join([notes, *[t for t in tables if t], *(["\n".join(failed)] if failed else [])]) + "\n"
+
+
+def smoothed_curves(runs: list[dict[str, Any]], grid: np.ndarray) -> np.ndarray:
+    """Per seed, the moving mean of training returns at each grid step (NaN before the first episode)."""
+    curves = np.full((len(runs), grid.size), np.nan)
+    for row, run in enumerate(runs):
+        if run["curve_steps"]:
+            index = np.searchsorted(run["curve_steps"], grid, side="right") - 1
+            values = moving_mean(run["curve_returns"])
+            curves[row] = np.where(index >= 0, values[np.maximum(index, 0)], np.nan)
+    return curves
+
+
+def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Path) -> None:
+    """Learning curves: one panel per peer with ACER against it (mean over seeds, min-max band)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    present = [a for a in algos if any(r["algo"] == a for r in runs)]
+    peers = [a for a in present if a != "acer"]
+    panels = [["acer", p] for p in peers] if "acer" in present and peers else [present]
+    grid = np.linspace(0, max(r["budget"] for r in runs), 200)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), sharey=True, squeeze=False)
+    for ax, panel in zip(axes[0], panels):
+        for algo in panel:
+            curves = smoothed_curves([r for r in runs if r["algo"] == algo], grid)
+            keep = ~np.isnan(curves).any(axis=0)
+            color = f"C{algos.index(algo)}"
+            ax.plot(grid[keep], curves[:, keep].mean(axis=0), color=color, label=f"{algo} (n={len(curves)})")
+            ax.fill_between(grid[keep], curves[:, keep].min(axis=0), curves[:, keep].max(axis=0), color=color, alpha=0.2)
+        if runs[0]["threshold"] is not None:
+            ax.axhline(runs[0]["threshold"], color="grey", linestyle="--", linewidth=1)
+        ax.set(title=" vs ".join(panel), xlabel="env steps", xlim=(0, grid[-1]))
+        ax.legend(loc="best")
+    axes[0][0].set_ylabel(f"training return (mean of last {WINDOW} episodes)")
+    fig.suptitle(f"{env_id}: mean over seeds, min-max band")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------- throughput
+
+
+def _steps_per_s(algo: str, timesteps: int, seed: int, device: str) -> dict[str, Any]:
+    """Wall time, env steps/s and updates of one fresh model's ``learn()`` (construction not timed)."""
+    env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
+    if algo == "acer":
+        model: BaseAlgorithm = ACER("MlpPolicy", env, n_steps=20, replay_ratio=4.0, replay_start=0, seed=seed, device=device)
+    else:
+        model = A2C("MlpPolicy", env, n_steps=20, seed=seed, device=device)
+    start = time.perf_counter()
+    model.learn(timesteps)
+    wall = time.perf_counter() - start
+    return {
+        "wall_s": wall,
+        "steps_per_s": model.num_timesteps / wall,
+        "n_updates": model._n_updates,
+        "device": str(model.device),
+    }
+
+
+def throughput(args: argparse.Namespace) -> dict[str, Any]:
+    """
+    Training env steps/s of ACER (``replay_ratio=4``, ``replay_start=0``) and A2C on CartPole-v1, 8 envs,
+    ``n_steps=20``, one torch thread, in alternating pairs (``--repeats``); medians over the repeats.
+    """
+    th.set_num_threads(1)
+    timesteps = int(args.timesteps or 50_000)
+    runs: dict[str, list[dict[str, Any]]] = {"a2c": [], "acer": []}
+    for repeat in range(args.repeats):
+        for algo in runs:
+            runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device))
+            print(f"throughput {algo:<4} repeat {repeat}: {runs[algo][-1]['steps_per_s']:.0f} steps/s")
+    median = {algo: float(np.median([r["steps_per_s"] for r in group])) for algo, group in runs.items()}
+    return {
+        "env": "CartPole-v1",
+        "n_envs": 8,
+        "n_steps": 20,
+        "acer_replay_ratio": 4.0,
+        "acer_replay_start": 0,
+        "timesteps": timesteps,
+        "device": runs["acer"][0]["device"],
+        "torch_threads": th.get_num_threads(),
+        "runs": runs,
+        "a2c_steps_per_s": median["a2c"],
+        "acer_steps_per_s": median["acer"],
+        "ratio_acer_over_a2c": median["acer"] / median["a2c"],
+    }
+
+
+# ---------------------------------------------------------------------- command line
+
+
+def _parse_threshold(text: str) -> tuple[str, float]:
+    """``ENV=VALUE`` -> (ENV, VALUE)."""
+    env_id, _, value = text.partition("=")
+    if not value:
+        raise argparse.ArgumentTypeError(f"--threshold expects ENV=VALUE, got {text!r}")
+    return env_id, float(value)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=["CartPole-v1"])
+    parser.add_argument("--algos", nargs="+", default=["acer", "ppo", "a2c"], choices=["acer", *ALGOS])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--timesteps", type=int, default=None, help="budget per run (default: ACER YAML n_timesteps)")
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--threshold", action="append", default=[], metavar="ENV=VALUE", help="override a return threshold")
+    parser.add_argument("--workers", type=int, default=2, help="parallel runs (processes)")
+    parser.add_argument(
+        "--device", default="auto", help="torch device of every algorithm, kept uniform (A2C/PPO are usually faster on cpu)"
+    )
+    parser.add_argument("--acer-yml", default=str(REPO_ROOT / "hyperparams" / "acer.yml"))
+    parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
+    parser.add_argument("--throughput", action="store_true", help="ACER vs A2C training steps/s on CartPole-v1 instead")
+    parser.add_argument("--repeats", type=int, default=3, help="--throughput: alternating ACER/A2C pairs (median)")
+    args = parser.parse_args(argv)
+    for text in args.threshold:
+        _parse_threshold(text)
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the benchmark and write ``runs.jsonl``, ``table.md`` and ``curves_<env>.png`` (or ``throughput.json``)."""
+    args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.throughput:
+        result = throughput(args)
+        (args.out / "throughput.json").write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=2))
+        print(
+            f"training env steps/s (median of {args.repeats}): ACER {result['acer_steps_per_s']:.0f}, "
+            f"A2C {result['a2c_steps_per_s']:.0f}, ratio ACER/A2C {result['ratio_acer_over_a2c']:.2f}"
+        )
+        return
+    specs = plan_runs(args)
+    records = run_all(specs, args.workers, args.out / "runs.jsonl")
+    table = report(records, args)
+    (args.out / "table.md").write_text(table)
+    print("\n" + table)
+    for env_id in args.envs:
+        runs = [r for r in records if r["env"] == env_id and "error" not in r]
+        if runs:
+            plot_env(env_id, runs, args.algos, args.out / f"curves_{env_id}.png")
+    print(f"wrote {args.out / 'runs.jsonl'}, {args.out / 'table.md'} and the curves_<env>.png plots")
+
+
+if __name__ == "__main__":
+    main()
