@@ -82,9 +82,7 @@ def retrace_targets(
     shapes = {t.shape for t in (rewards, next_values, q_taken, traces, ends)}
     if len(shapes) != 1 or rewards.dim() != 2:
         raise ValueError(f"retrace_targets expects tensors of one shape (T, B), got {sorted(map(tuple, shapes))}")
-    rewards, next_values, q_taken, traces, ends = (
-        t.detach() for t in (rewards, next_values, q_taken, traces, ends)
-    )
+    rewards, next_values, q_taken, traces, ends = (t.detach() for t in (rewards, next_values, q_taken, traces, ends))
     n_steps = rewards.shape[0]
     q_ret = th.empty_like(rewards)
     # traces[t+1] * (q_ret[t+1] - q_taken[t+1]); zero beyond the segment

@@ -1,0 +1,408 @@
+"""RL Zoo integration: the real entry points (scripts/train.py, scripts/enjoy.py), the YAML, tuning."""
+
+import argparse
+import importlib.util
+import os
+import pickle
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import optuna
+import pytest
+import yaml
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_acer import ACER
+from sb3_acer.zoo import (
+    ALGO_NAME,
+    N_ENVS_CHOICES,
+    _acer_experiment_manager,
+    _import_env_packages,
+    _zoo_args,
+    convert_acer_params,
+    register_acer,
+    sample_acer_params,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+TRAIN = ROOT / "scripts" / "train.py"
+ENJOY = ROOT / "scripts" / "enjoy.py"
+CONFIG = ROOT / "hyperparams" / "acer.yml"
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+# Fast CartPole settings on top of the YAML entry
+FAST = ["-params", "replay_start:200", "buffer_size:4000"]
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+def _run(script: Path, *args: str, cwd: Path, timeout: float = 120) -> str:
+    """Run a script as a user does (another process, another folder); return its output."""
+    result = subprocess.run(
+        [sys.executable, str(script), *args],
+        cwd=cwd,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output[-5000:]
+    return output
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Log folder of a 2000-step zoo run of ACER on CartPole-v1, with its replay buffer saved."""
+    logs = tmp_path_factory.mktemp("logs")
+    output = _run(
+        TRAIN,
+        *("--env", "CartPole-v1", "-n", "2000", "-f", str(logs), "--seed", "1"),
+        *("--eval-freq", "1000", "--eval-episodes", "2", "--save-replay-buffer", *FAST),
+        cwd=tmp_path_factory.mktemp("cwd"),
+    )
+    assert f"Loading hyperparameters from: {CONFIG}" in output
+    return logs
+
+
+# ---------------------------------------------------------------------------------- registration
+
+
+def test_import_sb3_acer_does_not_need_rl_zoo3() -> None:
+    code = "import sys, sb3_acer, sb3_acer.zoo; assert not any(m.split('.')[0] in ('rl_zoo3', 'optuna') for m in sys.modules)"
+    subprocess.run([sys.executable, "-c", code], check=True, env=ENV, timeout=60)
+
+
+def test_register_acer_is_idempotent() -> None:
+    import rl_zoo3
+    import rl_zoo3.exp_manager
+    import rl_zoo3.train
+    from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+
+    register_acer()
+    algos = dict(rl_zoo3.ALGOS)
+    register_acer()
+    assert dict(rl_zoo3.ALGOS) == algos
+    assert rl_zoo3.ALGOS[ALGO_NAME] is ACER and rl_zoo3.exp_manager.ALGOS[ALGO_NAME] is ACER
+    assert HYPERPARAMS_SAMPLER[ALGO_NAME] is sample_acer_params
+    assert HYPERPARAMS_CONVERTER[ALGO_NAME] is convert_acer_params
+    assert rl_zoo3.train.ExperimentManager is _acer_experiment_manager()
+    assert issubclass(rl_zoo3.train.ExperimentManager, rl_zoo3.exp_manager.ExperimentManager)
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        ([], ["--conf-file", str(CONFIG), "--algo", "acer"]),
+        (["--algo", "acer"], ["--conf-file", str(CONFIG), "--algo", "acer"]),
+        (["--algo=acer", "-conf", "my.yml"], ["--algo=acer", "-conf", "my.yml"]),
+        (["--conf-file=my.yml"], ["--algo", "acer", "--conf-file=my.yml"]),
+        (["--conf", "my.yml"], ["--algo", "acer", "--conf", "my.yml"]),
+        (["--algo", "ppo"], ["--algo", "ppo"]),
+        (["--al", "ppo"], ["--al", "ppo"]),
+    ],
+)
+def test_default_algo_and_conf_file(args: list[str], expected: list[str]) -> None:
+    assert _zoo_args(args, CONFIG, with_conf=True) == expected
+
+
+# ---------------------------------------------------------------------------------- sampler
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v1"])
+def test_sampled_params_build_acer(env_id: str) -> None:
+    """Every draw is valid ACER arguments; the converter maps trial.params to the same arguments."""
+    env = gym.make(env_id)
+    n_actions = env.action_space.shape[0] if isinstance(env.action_space, gym.spaces.Box) else 0
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
+    for _ in range(8):
+        trial = study.ask()
+        n_envs = int(trial.suggest_categorical("n_envs", list(N_ENVS_CHOICES)))
+        params = sample_acer_params(trial, n_actions, n_envs, {})
+        assert "n_envs" not in params
+        assert 0.9 <= params["gamma"] < 1.0 and 0.9 <= params["average_decay"] < 1.0
+        assert ("log_std_init" in params["policy_kwargs"]) == (n_actions > 0)
+        model = ACER("MlpPolicy", make_vec_env(env_id, n_envs=n_envs), **params)
+        assert model.replay_buffer.buffer_size >= model.n_steps
+        converted = convert_acer_params(trial.params)
+        assert converted.pop("n_envs") == n_envs
+        expected = sample_acer_params(trial, n_actions, n_envs, {})  # same values: the trial has them
+        assert converted == expected
+        study.tell(trial, 0.0)
+
+
+def _manager(tmp_path: Path, env_id: str, n_timesteps: int, optimize: bool, hyperparams: dict[str, Any]) -> Any:
+    """rl-zoo3's experiment manager for ACER (the one register_acer installs), in this process."""
+    register_acer()
+    manager_class = _acer_experiment_manager()
+    return manager_class(
+        argparse.Namespace(env_kwargs=None),
+        ALGO_NAME,
+        env_id,
+        str(tmp_path / "logs"),
+        n_timesteps=n_timesteps,
+        eval_freq=-1,
+        n_eval_episodes=1,
+        hyperparams=hyperparams,
+        optimize_hyperparameters=optimize,
+        n_evaluations=1,
+        seed=0,
+        log_interval=-1,
+        verbose=0,
+        device="cpu",
+        config=str(CONFIG),
+    )
+
+
+def test_trials_draw_n_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The manager creates each trial's training envs with the n_envs drawn for it."""
+    manager = _manager(tmp_path, "CartPole-v1", 200, True, {"replay_start": 0})
+    assert manager.setup_experiment() is None  # optimisation mode: no model yet
+    assert manager.n_envs == 8  # the YAML's
+    created: list[int] = []
+    create_envs = manager.create_envs
+
+    def recording_create_envs(n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
+        if not eval_env:
+            created.append(n_envs)
+        return create_envs(n_envs, eval_env=eval_env, no_log=no_log)
+
+    monkeypatch.setattr(manager, "create_envs", recording_create_envs)
+    fixed = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
+    for n_envs in (2, 4):
+        params = {**fixed, "n_envs": n_envs, "learning_rate": 1e-3, "truncation_clip": 10.0, "trust_region_delta": 1.0}
+        params.update(one_minus_average_decay=0.01, ent_coef=0.01, q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh")
+        value = manager.objective(optuna.trial.FixedTrial(params))
+        assert np.isfinite(value)
+    assert created == [2, 4]
+    assert manager.n_envs == 8
+
+
+# ---------------------------------------------------------------------------------- the YAML
+
+
+def _yaml_cases() -> list[Any]:
+    with open(CONFIG) as file:
+        entries = yaml.safe_load(file)
+    needs = {
+        "LunarLander": "Box2D",
+        "Cheetah": "mujoco",
+        "Hopper": "mujoco",
+        "Walker": "mujoco",
+        "Ant": "mujoco",
+        "Humanoid": "mujoco",
+        "Maze": "gymnasium_robotics",
+        "atari": "ale_py",
+    }
+    cases = []
+    for key in entries:
+        module = next((module for part, module in needs.items() if part in key), None)
+        missing = module is not None and importlib.util.find_spec(module) is None
+        marks = [pytest.mark.skipif(missing, reason=f"{module} is not installed")]
+        cases.append(pytest.param(key, marks=marks, id=key))
+    return cases
+
+
+def test_yaml_entries() -> None:
+    with open(CONFIG) as file:
+        text = file.read()
+    entries = yaml.safe_load(text)
+    expected = {"CartPole-v1", "Acrobot-v1", "LunarLander-v3", "MountainCar-v0", "atari", "Pendulum-v1"}
+    expected |= {"LunarLanderContinuous-v3", "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"}
+    expected |= {"PointMaze_UMaze-v3"}
+    assert set(entries) == expected
+    assert text.count("# untuned starting point") == len(entries)
+    assert "# Tuned" not in text
+    assert entries["CartPole-v1"] == dict(
+        n_envs=8, n_timesteps=1e5, policy="MlpPolicy", n_steps=5, buffer_size=20000, replay_ratio=4, replay_start=500
+    )
+    pendulum = entries["Pendulum-v1"]
+    assert (pendulum["n_envs"], pendulum["n_steps"], pendulum["replay_ratio"], pendulum["batch_size"]) == (2, 5, 8, 16)
+    assert (pendulum["gamma"], pendulum["buffer_size"], pendulum["n_timesteps"]) == (0.95, 20000, 5e4)
+    assert entries["atari"]["policy"] == "CnnPolicy" and entries["atari"]["frame_stack"] == 4
+    assert entries["PointMaze_UMaze-v3"]["policy"] == "MultiInputPolicy"
+
+
+@pytest.mark.parametrize("key", _yaml_cases())
+def test_yaml_entry_trains(key: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each entry builds its envs and model through the zoo and makes on-policy and replayed updates."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working folder
+    with open(CONFIG) as file:
+        entry = yaml.safe_load(file)[key]
+    n_timesteps = 3 * entry.get("n_envs", 1) * entry.get("n_steps", 20)  # three train() calls
+    env_id = "PongNoFrameskip-v4" if key == "atari" else key
+    _import_env_packages(env_id)
+    manager = _manager(tmp_path, env_id, n_timesteps, False, {"replay_start": 0})
+    model, _ = manager.setup_experiment()
+    assert isinstance(model, ACER) and model.n_envs == entry.get("n_envs", 1)
+    manager.learn(model)
+    assert model.num_timesteps == n_timesteps
+    assert model._n_updates > 3  # replayed updates too
+
+
+# ---------------------------------------------------------------------------------- the scripts
+
+
+def test_train_saves_model_config_and_buffer(trained: Path) -> None:
+    run = trained / "acer" / "CartPole-v1_1"
+    for name in ("CartPole-v1.zip", "replay_buffer.pkl", "evaluations.npz", "CartPole-v1/config.yml"):
+        assert (run / name).is_file(), name
+    model = ACER.load(run / "CartPole-v1.zip")
+    assert model.num_timesteps == 2000 and model.n_steps == 5 and model.replay_ratio == 4
+    assert model.buffer_size == 4000 and model.replay_start == 200  # -params overrode the YAML
+
+
+def test_enjoy_runs_saved_model(trained: Path, tmp_path: Path) -> None:
+    output = _run(ENJOY, "--env", "CartPole-v1", "-f", str(trained), "--no-render", "-n", "300", cwd=tmp_path)
+    assert "Episode Reward" in output
+
+
+def test_continue_training_with_replay_buffer(trained: Path, tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    agent = trained / "acer" / "CartPole-v1_1" / "CartPole-v1.zip"
+    args = [
+        "--env",
+        "CartPole-v1",
+        "-n",
+        "1000",
+        "-f",
+        str(logs),
+        "--eval-freq",
+        "-1",
+        "-i",
+        str(agent),
+        "--save-replay-buffer",
+    ]
+    output = _run(TRAIN, *args, *FAST, cwd=tmp_path)
+    assert "Loading pretrained agent" in output and "Loading replay buffer" in output
+    with open(logs / "acer" / "CartPole-v1_1" / "replay_buffer.pkl", "rb") as file:
+        buffer = pickle.load(file)
+    # 2000 then 1000 steps of 8 envs: 375 steps per env, in a buffer of 4000 // 8 = 500
+    assert buffer.pos == 375 and not buffer.full
+
+
+# ---------------------------------------------------------------------------------- tuning
+
+
+def _optimize_args(logs: Path, storage: str, seed: int) -> list[str]:
+    return [
+        *("--env", "CartPole-v1", "-f", str(logs), "-optimize", "--n-trials", "2", "--n-jobs", "1"),
+        *("--n-timesteps", "500", "--eval-episodes", "2", "--storage", storage, "--study-name", "acer-cartpole"),
+        *("--no-optim-plots", "--seed", str(seed), "-params", "replay_start:100"),
+    ]
+
+
+def _two_workers(tmp_path: Path, storage: str, optuna_storage: Any) -> None:
+    """Two tuning processes started together on one study: all their trials land in it."""
+    optuna.create_study(storage=optuna_storage, study_name="acer-cartpole", direction="maximize")
+    workers = [
+        subprocess.Popen(
+            [sys.executable, str(TRAIN), *_optimize_args(tmp_path / "logs", storage, seed)],
+            cwd=tmp_path,
+            env=ENV,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for seed in (1, 2)
+    ]
+    outputs = [worker.communicate(timeout=300)[0] for worker in workers]
+    for worker, output in zip(workers, outputs):
+        assert worker.returncode == 0, output[-5000:]
+    study = optuna.load_study(storage=optuna_storage, study_name="acer-cartpole")
+    finished = [
+        trial for trial in study.trials if trial.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    ]
+    complete = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    assert len(finished) == 4 and len(complete) >= 2
+    assert all("n_envs" in trial.params and "replay_ratio" in trial.params for trial in complete)
+    assert all("gamma" in trial.user_attrs for trial in complete)
+
+
+def test_optimize_two_workers_sqlite(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    _two_workers(tmp_path, storage, storage)
+
+
+@pytest.mark.slow
+def test_optimize_two_workers_journal(tmp_path: Path) -> None:
+    from optuna.storages.journal import JournalFileBackend
+
+    storage = str(tmp_path / "study.log")
+    backend = JournalFileBackend(storage)
+    _two_workers(tmp_path, storage, optuna.storages.JournalStorage(backend))
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@pytest.mark.slow
+def test_optimize_two_workers_postgresql(tmp_path: Path) -> None:
+    """A local PostgreSQL server (Debian's postgresql), two workers on one study through its URL."""
+    if shutil.which("initdb") is None or shutil.which("pg_ctl") is None:
+        pytest.skip("PostgreSQL server binaries (initdb, pg_ctl) are not installed")
+    driver = next((name for name in ("psycopg", "psycopg2") if importlib.util.find_spec(name) is not None), None)
+    if driver is None:
+        pytest.skip("no PostgreSQL driver for SQLAlchemy (pip install 'psycopg[binary]')")
+    prefix: list[str] = []
+    if os.geteuid() == 0:  # initdb refuses root: run the server as an unprivileged user
+        user = next((name for name in ("postgres", "nobody") if shutil.which("runuser") and _user_exists(name)), None)
+        if user is None:
+            pytest.skip("running as root without a user to start PostgreSQL as")
+        prefix = ["runuser", "-u", user, "--"]
+    folder = Path(tempfile.mkdtemp(prefix="acer-pg-"))  # outside tmp_path: the server's user must reach it
+    if prefix:
+        shutil.chown(folder, prefix[2])
+    data, port = folder / "data", _free_port()
+    try:
+        subprocess.run([*prefix, "initdb", "-D", str(data), "--auth=trust", "-U", "postgres"], check=True, capture_output=True)
+        server = ["-o", f"-h 127.0.0.1 -p {port} -k {folder}", "-l", str(folder / "server.log"), "-w"]
+        subprocess.run([*prefix, "pg_ctl", "-D", str(data), *server, "start"], check=True, capture_output=True, timeout=60)
+        try:
+            url = f"postgresql+{driver}://postgres@127.0.0.1:{port}/postgres"
+            deadline = time.monotonic() + 30
+            while True:  # the server accepts connections shortly after pg_ctl returns
+                try:
+                    optuna.storages.RDBStorage(url)
+                    break
+                except Exception:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.5)
+            _two_workers(tmp_path, url, url)
+        finally:
+            subprocess.run([*prefix, "pg_ctl", "-D", str(data), "-m", "fast", "-w", "stop"], capture_output=True, timeout=60)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _user_exists(name: str) -> bool:
+    import pwd
+
+    try:
+        pwd.getpwnam(name)
+    except KeyError:
+        return False
+    return True
+
+
+@pytest.mark.slow
+def test_atari_entry_trains_pong(tmp_path: Path) -> None:
+    """The atari entry as it is trains Pong for 20k steps (replay from 5k steps, to exercise it)."""
+    if importlib.util.find_spec("ale_py") is None:
+        pytest.skip("ale-py is not installed")
+    args = ["--env", "PongNoFrameskip-v4", "-n", "20000", "-f", str(tmp_path / "logs"), "--eval-freq", "-1"]
+    output = _run(TRAIN, *args, "-params", "replay_start:5000", cwd=tmp_path, timeout=3000)
+    assert "Saving to" in output
+    model = ACER.load(tmp_path / "logs" / "acer" / "PongNoFrameskip-v4_1" / "PongNoFrameskip-v4.zip")
+    assert model.num_timesteps >= 20000
