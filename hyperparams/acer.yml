@@ -13,14 +13,17 @@
 
 # ---------------------------------------------------------------- discrete actions
 
-# untuned starting point
+# Tuned (3 seeds, 60k-100k steps, sweep of learning_rate / replay_ratio / buffer_size / batch_size / ent_coef):
+# mean training return (last 10 episodes) >= 475 at 17.5k / 23.0k / 32.1k steps, final evaluation 500 / 500 / 500
+# at 100k steps. See the README's benchmark table for the run against PPO and A2C.
 CartPole-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
   n_steps: 5
-  buffer_size: 20000
-  replay_ratio: 4
+  buffer_size: 10000
+  replay_ratio: 8
   replay_start: 500
 
 # untuned starting point
@@ -61,9 +64,10 @@ MountainCar-v0:
 # untuned starting point
 # The paper's Atari settings (k = 20 steps, replay ratio 4, c = 10, delta = 1, alpha = 0.99,
 # entropy 0.01, RMSProp, linearly decayed learning rate 7e-4, 16 actors) with the replay scaled
-# down: the paper keeps 50000 frames per actor (800k in all); here 100000 transitions over the
-# 16 envs (6250 per env). Observations are stored as uint8 stacks of 4x84x84, about 28 KB a
-# transition, so this buffer is about 2.8 GB: lower buffer_size on a small machine.
+# to memory: the paper keeps 50000 frames per actor (800k in all). With VecFrameStack the replay
+# stores each 84x84 frame once (FrameStackTrajectoryReplayBuffer): about 7.1 KB per transition
+# (frame 7056 B + mu 24 B + action, reward, flags), so 1M transitions take about 7.1 GB and
+# 1.5M (about 10.7 GB) is what a 16 GB machine can afford with room left for torch and 16 envs.
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
@@ -72,7 +76,7 @@ atari:
   n_envs: 16
   n_timesteps: !!float 1e7
   n_steps: 20
-  buffer_size: 100000
+  buffer_size: 1000000
   batch_size: 16
   replay_ratio: 4
   replay_start: 20000
@@ -89,7 +93,10 @@ atari:
 
 # ---------------------------------------------------------------- continuous actions (Box)
 
-# untuned starting point
+# Tuned (lightly: the DESIGN.md quick-trial setting, measured; only a fixed std of 0.3 was also tried,
+# 1 seed, eval -89): 50k steps, 3 seeds, scripts/benchmark.py: final evaluation -136.1 +- 33.1
+# (PPO -150.9 +- 32.2, A2C -1101.2 +- 87.1, zoo-tuned, same command); mean of the last 10 training
+# returns >= -250 at 10k steps (median; PPO 40.8k). learn_std True, log_std_init 0, net [64, 64].
 Pendulum-v1:
   n_envs: 2
   n_timesteps: !!float 5e4

@@ -1,6 +1,6 @@
 """ACER: Sample Efficient Actor-Critic with Experience Replay (Wang et al., 2017, arXiv:1611.01224)."""
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -11,12 +11,14 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_acer.buffers import DictTrajectoryReplayBuffer, TensorObs, TrajectoryReplayBuffer, TrajectorySamples
+from sb3_acer.buffers import TensorObs, TrajectoryReplayBuffer, TrajectorySamples
+from sb3_acer.frame_stack import select_replay_buffer
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_surrogate
+from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
 from sb3_acer.targets import importance_ratio, retrace_targets, retrace_traces
 from sb3_acer.trust_region import trust_region_projection
 
@@ -38,11 +40,40 @@ DIAGNOSTICS = (
 )
 
 
+class UpdateTerms(NamedTuple):
+    """The action-space specific terms of an update, one row per state (``N = T * B``)."""
+
+    surrogate: PolicySurrogate  # per-state truncated and correction objectives, (N,) each
+    surrogate_grad: th.Tensor  # their gradient w.r.t. phi, (N, p)
+    q_taken: th.Tensor  # Q(x_t, a_t) (Box: Q~), with the critic's gradient, (N,)
+    q_ret: th.Tensor  # Retrace targets, (N,)
+    critic_loss: th.Tensor  # scalar
+    ratio: th.Tensor  # rho_t, (N,)
+
+
 def _rows(obs: TensorObs, stop: int) -> TensorObs:
     """The first ``stop`` rows of array or dict observations."""
     if isinstance(obs, dict):
         return {key: value[:stop] for key, value in obs.items()}
     return obs[:stop]
+
+
+def _clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> th.Tensor:
+    """
+    ``th.nn.utils.clip_grad_norm_`` (2-norm) for the parameters of one module, on one device: one kernel for
+    the norms and one for the scaling (``clip_grad_norm_`` groups by device and dtype and copies each norm).
+
+    :param parameters: parameters, their gradients are scaled in place
+    :param max_norm: maximum 2-norm of all the gradients together
+    :return: the 2-norm before clipping
+    """
+    grads = [param.grad for param in parameters if param.grad is not None]
+    if not grads:
+        return th.zeros(())
+    with th.no_grad():
+        total_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads)))
+        th._foreach_mul_(grads, th.clamp(max_norm / (total_norm + 1e-6), max=1.0))
+    return total_norm
 
 
 def _explained_variance(prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
@@ -188,9 +219,10 @@ class ACER(OffPolicyAlgorithm):
             )
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
-        if self.replay_buffer_class is None:
-            dict_obs = isinstance(self.observation_space, spaces.Dict)
-            self.replay_buffer_class = DictTrajectoryReplayBuffer if dict_obs else TrajectoryReplayBuffer
+        # by default from the observations (frame stacks: one frame per step); the kwargs are saved with the model
+        self.replay_buffer_class, self.replay_buffer_kwargs = select_replay_buffer(
+            self.replay_buffer_class, self.replay_buffer_kwargs, self.env, self.observation_space
+        )
         if not issubclass(self.replay_buffer_class, TrajectoryReplayBuffer):
             raise ValueError(f"ACER needs a TrajectoryReplayBuffer, got replay_buffer_class={self.replay_buffer_class}")
         if self.replay_buffer is None:
@@ -220,7 +252,8 @@ class ACER(OffPolicyAlgorithm):
             (Box: exactly the sample in ``[-1, 1]`` space whose density mu describes)
         """
         assert self._last_obs is not None, "self._last_obs was not set"
-        obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
+        # the VecEnv's batch as it is, as in A2C's collect_rollouts (``obs_to_tensor`` also copies and checks the shape)
+        obs_tensor = obs_as_tensor(self._last_obs, self.device)
         with th.no_grad():
             actions, behaviour_stats = self.policy.act(obs_tensor)
         self._last_behaviour_stats = behaviour_stats.cpu().numpy()
@@ -334,28 +367,26 @@ class ACER(OffPolicyAlgorithm):
         # One forward pass over the segment, bootstrap and terminal observations (T * B + B + K rows)
         stats_all, latent_all = self.policy.statistics(batch.observations)
         stats = stats_all[:n_rows]
-        phi = stats.detach().requires_grad_(True)  # the statistics on which g, k and z live
-        if self.policy.is_discrete:
-            surrogate, q_taken, q_ret, critic_loss, ratio = self._discrete_terms(batch, phi, stats_all, latent_all)
-        else:
-            surrogate, q_taken, q_ret, critic_loss, ratio = self._continuous_terms(batch, phi, stats_all, latent_all)
+        phi = stats.detach()  # the statistics on which g, k and z live
+        terms = self._discrete_terms if self.policy.is_discrete else self._continuous_terms
+        surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = terms(batch, phi, stats_all, latent_all)
 
         entropy = self.policy.entropy(phi)
-        objective = surrogate.truncated + surrogate.correction + self.ent_coef * entropy  # (T * B,)
-        g = th.autograd.grad(objective.sum(), phi)[0]  # (T * B, p): row t of the sum is state t's objective
-        kl = self.policy.kl_from_average(self.policy.average_statistics(_rows(batch.observations, n_rows)), phi)
+        # g: gradient w.r.t. phi of each state's objective truncated + correction + ent_coef * entropy
+        g = surrogate_grad + self.ent_coef * self.policy.entropy_gradient(phi)  # (T * B, p)
+        average_stats = self.policy.average_statistics(_rows(batch.observations, n_rows))
+        kl = self.policy.kl_from_average(average_stats, phi)
         if self.trust_region:
-            k = th.autograd.grad(kl.sum(), phi)[0]
+            k = self.policy.kl_gradient(average_stats, phi)  # (T * B, p)
             z = trust_region_projection(g, k, self.trust_region_delta)
         else:
             z = g
-        # d(policy_loss)/d(phi) = -z / (T * B): the projected step, a mean over the states
-        policy_loss = -(stats * z).sum(dim=-1).mean()
-        loss = policy_loss + self.q_coef * critic_loss
 
+        # the gradient of -mean_t(z_t . phi_t) + q_coef * critic_loss: the projected step z back-propagated from phi
+        # into the network as a mean over the T * B states, and the critic's gradient
         self.policy.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        grad_norm = th.nn.utils.clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
+        th.autograd.backward([stats, self.q_coef * critic_loss], [-z / n_rows, None])
+        grad_norm = _clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
         with th.no_grad():
             values = (
                 th.stack(
@@ -398,16 +429,17 @@ class ACER(OffPolicyAlgorithm):
         n_seg = values.shape[1]
         # (T, B) -> rows 1..T-1 followed by the bootstrap row
         next_values = th.cat([values[1:], extra_values[:n_seg].unsqueeze(0)], dim=0)
-        next_values = next_values.flatten().index_put((batch.truncated_index,), extra_values[n_seg:])
-        return next_values.view_as(values) * (1.0 - batch.terminated)
+        if batch.truncated_index.numel() > 0:  # (T, B) -> (T * B,) flat rows of the truncated steps
+            next_values.view(-1).index_put_((batch.truncated_index,), extra_values[n_seg:])
+        return next_values * (1.0 - batch.terminated)
 
     def _ends(self, batch: TrajectorySamples) -> th.Tensor:
         return th.clamp(batch.terminated + batch.truncated, max=1.0)
 
     def _discrete_terms(
         self, batch: TrajectorySamples, phi: th.Tensor, stats_all: th.Tensor, latent_all: th.Tensor
-    ) -> tuple[PolicySurrogate, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate, Q loss."""
+    ) -> UpdateTerms:
+        """Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate and its closed-form gradient, Q loss."""
         n_steps, n_seg = batch.rewards.shape
         n_rows = n_steps * n_seg
         q_all = self.policy.q_values(latent_all)  # (T * B + B + K, n_actions)
@@ -415,13 +447,11 @@ class ACER(OffPolicyAlgorithm):
         with th.no_grad():
             values_all = (F.softmax(stats_all, dim=-1) * q_all).sum(dim=-1)  # V = sum_a pi(a) Q(x, a)
         actions = batch.actions.flatten().long()  # (T, B) -> (T * B,)
+        taken = actions.unsqueeze(1)  # (T * B, 1)
         behaviour_log_probs = batch.behaviour_stats.view(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
         log_probs = F.log_softmax(phi, dim=-1)
-        q_taken = q_values.gather(1, actions.unsqueeze(1)).squeeze(1)
-        ratio = importance_ratio(
-            log_probs.gather(1, actions.unsqueeze(1)), behaviour_log_probs.gather(1, actions.unsqueeze(1))
-        )
-        ratio = ratio.squeeze(1)
+        q_taken = q_values.gather(1, taken).squeeze(1)
+        ratio = importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
         next_values = self._next_values(values_all[:n_rows].view(n_steps, n_seg), values_all[n_rows:], batch)
         q_ret = retrace_targets(
             batch.rewards,
@@ -431,17 +461,20 @@ class ACER(OffPolicyAlgorithm):
             self._ends(batch),
             self.gamma,
         ).flatten()
-        surrogate = discrete_policy_surrogate(log_probs, behaviour_log_probs, actions, q_ret, q_values, self.truncation_clip)
+        surrogate, surrogate_grad = discrete_policy_gradient(
+            log_probs, behaviour_log_probs, actions, q_ret, q_values.detach(), self.truncation_clip
+        )
         critic_loss = 0.5 * F.mse_loss(q_taken, q_ret)
-        return surrogate, q_taken, q_ret, critic_loss, ratio
+        return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
 
     def _continuous_terms(
         self, batch: TrajectorySamples, phi: th.Tensor, stats_all: th.Tensor, latent_all: th.Tensor
-    ) -> tuple[PolicySurrogate, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate, eq. 14 critic."""
+    ) -> UpdateTerms:
+        """Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate and its gradient, eq. 14 critic."""
         n_steps, n_seg = batch.rewards.shape
         n_rows = n_steps * n_seg
         policy = self.policy
+        phi = phi.detach().requires_grad_(True)  # the leaf of the surrogate's gradient
         actions = batch.actions.view(n_rows, -1)  # (T, B, d) -> (T * B, d)
         behaviour_stats = batch.behaviour_stats.view(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
         sampled = policy.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
@@ -470,10 +503,11 @@ class ACER(OffPolicyAlgorithm):
             values,
             self.truncation_clip,
         )
+        surrogate_grad = th.autograd.grad((surrogate.truncated + surrogate.correction).sum(), phi)[0]  # (T * B, p)
         # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V
         value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()
         critic_loss = 0.5 * (F.mse_loss(q_taken, q_ret) + F.mse_loss(values, value_target))
-        return surrogate, q_taken, q_ret, critic_loss, ratio
+        return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
 
     # ------------------------------------------------------------------ saving
 

@@ -10,6 +10,11 @@ observation after the newest step is kept until it becomes the next row.
 Samples are segments of ``n_steps`` consecutive steps of one env, time-major ``(T, B)``, that never
 cross the write pointer (old and new data are not consecutive). Episode ends inside a segment are
 marked by ``terminated`` / ``truncated``; a ``learn()`` seam is closed by :meth:`close_episodes`.
+
+How the observations of the steps are kept is a pair of hooks, :meth:`TrajectoryReplayBuffer._store_observations`
+and :meth:`TrajectoryReplayBuffer._observations_at`: this module stores them whole;
+:class:`sb3_acer.frame_stack.FrameStackTrajectoryReplayBuffer` stores one frame per step of ``VecFrameStack``
+observations and rebuilds the stacks.
 """
 
 from typing import Any, NamedTuple
@@ -50,9 +55,9 @@ def _map_obs(fn: Any, *obs: Any) -> Any:
     return fn(*obs)
 
 
-def _env_obs(obs: Obs, env_idx: int, store: Obs) -> Obs:
-    """A copy of the observation of one env, shaped like a row of ``store`` ``(rows, n_envs, ...)``."""
-    return _map_obs(lambda o, st: np.array(o[env_idx]).reshape(st.shape[2:]), obs, store)
+def _env_obs(obs: Obs, env_idx: int, template: Obs) -> Obs:
+    """A copy of the observation of one env, shaped like one env's entry of ``template`` ``(n_envs, ...)``."""
+    return _map_obs(lambda o, tp: np.array(o[env_idx]).reshape(tp.shape[1:]), obs, template)
 
 
 class TrajectoryReplayBuffer(ReplayBuffer):
@@ -93,7 +98,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         if behaviour_dim is None:
             behaviour_dim = int(action_space.n) if isinstance(action_space, spaces.Discrete) else 2 * self.action_dim
         self.behaviour_dim = behaviour_dim
-        self.observations: Obs = self._empty_obs((self.buffer_size, self.n_envs))  # type: ignore[assignment]
+        self._allocate_observations()
         action_shape = () if isinstance(action_space, spaces.Discrete) else (self.action_dim,)
         action_dtype = np.int64 if isinstance(action_space, spaces.Discrete) else np.float32
         self.actions = np.zeros((self.buffer_size, self.n_envs, *action_shape), dtype=action_dtype)
@@ -115,6 +120,34 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         :param behaviour_stats: ``(n_envs, behaviour_dim)``
         """
         self._pending_behaviour_stats = behaviour_stats
+
+    def _allocate_observations(self) -> None:
+        """Allocate the storage of the step observations: one full observation per step and env."""
+        self.observations: Obs = self._empty_obs((self.buffer_size, self.n_envs))  # type: ignore[assignment]
+
+    def _store_observations(self, row: int, obs: Obs) -> None:
+        """
+        Store the observations of the step written at ``row`` (called first in :meth:`add`, before the
+        flags of ``row`` are written: the flags of :attr:`newest` are still the previous step's).
+
+        :param row: row of the step
+        :param obs: observations ``x_t``, ``(n_envs, ...)``
+        """
+
+        def write(store: np.ndarray, value: np.ndarray) -> None:
+            store[row] = np.asarray(value).reshape(store.shape[1:])
+
+        _map_obs(write, self.observations, obs)
+
+    def _observations_at(self, rows: np.ndarray, envs: np.ndarray) -> Obs:
+        """
+        The observations of stored steps, as a new (writable) array.
+
+        :param rows: rows of the steps, ``(N,)``
+        :param envs: their envs, ``(N,)``
+        :return: ``(N, *obs_shape)`` (per key for dict observations)
+        """
+        return _map_obs(lambda store: store[rows, envs], self.observations)
 
     def _empty_obs(self, shape: tuple[int, ...]) -> Obs:
         space = self.observation_space
@@ -156,11 +189,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
             )
         behaviour_stats = np.asarray(behaviour_stats, dtype=np.float32).reshape(self.n_envs, self.behaviour_dim)
         row = self.pos
-
-        def write(store: np.ndarray, value: np.ndarray) -> None:
-            store[row] = np.asarray(value).reshape(store.shape[1:])
-
-        _map_obs(write, self.observations, obs)
+        self._store_observations(row, obs)
         self.actions[row] = np.asarray(action).reshape(self.actions.shape[1:])
         self.rewards[row] = np.asarray(reward).reshape(self.n_envs)
         done = np.asarray(done, dtype=bool).reshape(self.n_envs)
@@ -172,7 +201,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
             self.terminal_observations.pop((row, env_idx), None)
             if truncated[env_idx]:
                 # reshaped like a stored row: a Discrete observation comes as () per env, is stored as (1,)
-                self.terminal_observations[(row, env_idx)] = _env_obs(next_obs, env_idx, self.observations)
+                self.terminal_observations[(row, env_idx)] = _env_obs(next_obs, env_idx, self.next_observation)
 
         def copy_next(store: np.ndarray, value: np.ndarray) -> None:
             store[:] = np.asarray(value).reshape(store.shape)
@@ -195,7 +224,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         for env_idx in range(self.n_envs):
             if not (self.terminated[row, env_idx] or self.truncated[row, env_idx]):
                 self.truncated[row, env_idx] = 1.0
-                self.terminal_observations[(row, env_idx)] = _env_obs(self.next_observation, env_idx, self.observations)
+                self.terminal_observations[(row, env_idx)] = _env_obs(self.next_observation, env_idx, self.next_observation)
 
     def reset(self) -> None:
         super().reset()
@@ -248,30 +277,40 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         envs = np.broadcast_to(env_indices[None, :], rows.shape)
         last_rows = rows[-1]
         follows_newest = last_rows == self.newest
-        next_rows = (last_rows + 1) % self.buffer_size
+        n_seg = len(env_indices)
+        # the row after each segment's last step; after the newest step (not a row) that step's own row, replaced below
+        next_rows = np.where(follows_newest, last_rows, (last_rows + 1) % self.buffer_size)
         truncated = self.truncated[rows, envs]
         trunc_t, trunc_b = np.nonzero(truncated)
         terminal = [self.terminal_observations[(int(rows[t, b]), int(envs[t, b]))] for t, b in zip(trunc_t, trunc_b)]
+        # one gather of T * B + B rows: (T, B) -> T * B segment steps, time-major, then the B rows that follow them
+        gathered = self._observations_at(
+            np.concatenate([rows.reshape(-1), next_rows]), np.concatenate([envs.reshape(-1), env_indices])
+        )
 
-        def gather(store: np.ndarray, latest: np.ndarray, *terminal_obs: np.ndarray) -> np.ndarray:
-            # (T, B, ...) -> (T * B, ...)
-            steps = store[rows, envs].reshape(-1, *store.shape[2:])
-            bootstrap = np.where(
-                follows_newest.reshape(-1, *([1] * (store.ndim - 2))), latest[env_indices], store[next_rows, env_indices]
-            )
-            return np.concatenate([steps, bootstrap, *(o[None] for o in terminal_obs)], axis=0)
+        def assemble(obs: np.ndarray, latest: np.ndarray, *terminal_obs: np.ndarray) -> np.ndarray:
+            obs[len(obs) - n_seg :][follows_newest] = latest[env_indices[follows_newest]]
+            # (T * B + B + K, ...): steps, bootstrap observations, terminal observations of the truncated steps
+            return np.concatenate([obs, *(o[None] for o in terminal_obs)], axis=0) if terminal_obs else obs
 
-        observations = _map_obs(gather, self.observations, self.next_observation, *terminal)
+        observations = _map_obs(assemble, gathered, self.next_observation, *terminal)
         observations = self._normalize_obs(observations, env)  # type: ignore[arg-type]
         return TrajectorySamples(
-            observations=_map_obs(self.to_torch, observations),
-            actions=self.to_torch(self.actions[rows, envs]),
-            rewards=self.to_torch(self._normalize_reward(self.rewards[rows, envs], env)),
-            terminated=self.to_torch(self.terminated[rows, envs]),
-            truncated=self.to_torch(truncated),
-            behaviour_stats=self.to_torch(self.behaviour_stats[rows, envs]),
-            truncated_index=self.to_torch(trunc_t * len(env_indices) + trunc_b).long(),
+            observations=_map_obs(self._as_tensor, observations),
+            actions=self._as_tensor(self.actions[rows, envs]),
+            rewards=self._as_tensor(self._normalize_reward(self.rewards[rows, envs], env)),
+            terminated=self._as_tensor(self.terminated[rows, envs]),
+            truncated=self._as_tensor(truncated),
+            behaviour_stats=self._as_tensor(self.behaviour_stats[rows, envs]),
+            truncated_index=self._as_tensor(trunc_t * len(env_indices) + trunc_b).long(),
         )
+
+    def _as_tensor(self, array: np.ndarray) -> th.Tensor:
+        """
+        A sampled array (a new array, never a view of the storage) as a tensor on the buffer's device: shared on the
+        CPU, one copy to another device (SB3's ``to_torch`` copies with ``th.tensor``, ~10x a numpy copy for uint8 images).
+        """
+        return th.as_tensor(array, device=self.device)
 
 
 class DictTrajectoryReplayBuffer(TrajectoryReplayBuffer):

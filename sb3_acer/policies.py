@@ -42,6 +42,8 @@ from torch.nn import functional as F
 #: Bounds of the Gaussian log-std, as in SB3's SAC: they keep densities and KLs finite.
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 _LOG_SQRT_2PI = 0.5 * float(np.log(2.0 * np.pi))
+#: Adam's fused kernel runs on cpu from torch 2.4 on (cuda before)
+_FUSED_ADAM_ON_CPU = tuple(int(part) for part in th.__version__.split("+")[0].split(".")[:2]) >= (2, 4)
 
 
 class AveragePolicy(nn.Module):
@@ -167,8 +169,29 @@ class ACERPolicy(BasePolicy):
         self.average_policy = AveragePolicy(
             self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std
         )
+        # built once: ``.to(device)`` and ``load_state_dict`` update these parameters in place
+        self._average_pairs = self._policy_head_parameters()
         trainable = [param for param in self.parameters() if param.requires_grad]
-        self.optimizer = self.optimizer_class(trainable, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.optimizer = self.optimizer_class(trainable, lr=lr_schedule(1), **self._optimizer_options())  # type: ignore[call-arg]
+
+    def _optimizer_options(self) -> dict[str, Any]:
+        """
+        ``optimizer_kwargs``, plus Adam's fused implementation (one kernel for all parameters, on cpu too) unless
+        ``optimizer_kwargs`` chooses an implementation: the same update with far less per-step overhead.
+        """
+        implementation_keys = {"fused", "foreach", "capturable", "differentiable"}
+        if (
+            self.optimizer_class is th.optim.Adam
+            and _FUSED_ADAM_ON_CPU
+            and not implementation_keys & self.optimizer_kwargs.keys()
+        ):
+            return {"fused": True, **self.optimizer_kwargs}
+        return self.optimizer_kwargs
+
+    @property
+    def device(self) -> th.device:
+        """The device of the parameters: that of the output layer (``BaseModel`` walks ``parameters()`` on every call)."""
+        return self.action_net.weight.device
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -298,6 +321,60 @@ class ACERPolicy(BasePolicy):
         mean_term = ((mean_avg - mean) * th.exp(-log_std)) ** 2
         return (log_std - log_std_avg + 0.5 * (var_ratio + mean_term - 1.0)).sum(dim=-1)
 
+    def _stats_gradient(self, stats: th.Tensor, mean_grad: th.Tensor, log_std_grad: th.Tensor) -> th.Tensor:
+        """
+        Gradient w.r.t. ``phi`` of a Box function of ``mean_log_std(phi)``, from its gradients w.r.t. the
+        mean and the clamped log-std (zero where the clamp is active, as autograd has it).
+
+        :param stats: ``phi``, ``(N, p)``
+        :param mean_grad: ``(N, d)``
+        :param log_std_grad: ``(N, d)``
+        :return: ``(N, p)``
+        """
+        if not self.learn_std:
+            return mean_grad  # phi is the mean only
+        log_std = stats[..., self.action_dim :]  # before the clamp
+        inside = (log_std >= LOG_STD_MIN) & (log_std <= LOG_STD_MAX)
+        return th.cat([mean_grad, log_std_grad * inside], dim=-1)
+
+    def entropy_gradient(self, stats: th.Tensor) -> th.Tensor:
+        """
+        Closed-form gradient of each row's ``entropy(phi)`` w.r.t. ``phi`` (tested against autograd):
+        ``-pi (log pi + H)`` for logits, and 1 w.r.t. each (unclamped) Gaussian log-std.
+
+        :param stats: ``phi``, ``(N, p)``
+        :return: ``(N, p)``
+        """
+        with th.no_grad():
+            if self.is_discrete:
+                log_probs = F.log_softmax(stats, dim=-1)
+                probs = log_probs.exp()
+                entropy = -(probs * log_probs).sum(dim=-1, keepdim=True)
+                return -probs * (log_probs + entropy)
+            mean, _ = self.mean_log_std(stats)
+            return self._stats_gradient(stats, th.zeros_like(mean), th.ones_like(mean))
+
+    def kl_gradient(self, average_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
+        """
+        Closed-form ``k = d KL[f(.|phi_avg) || f(.|phi)] / d phi`` of each row (eq. 11, tested against
+        autograd of ``kl_from_average``): ``softmax(phi) - softmax(phi_avg)`` for logits, and for a Gaussian
+        ``(mean - mean_avg) / std^2`` w.r.t. the mean, ``1 - (std_avg^2 + (mean_avg - mean)^2) / std^2``
+        w.r.t. the log-std.
+
+        :param average_stats: ``phi_avg``, ``(N, p)``
+        :param stats: ``phi``, ``(N, p)``
+        :return: ``(N, p)``
+        """
+        with th.no_grad():
+            if self.is_discrete:
+                return F.softmax(stats, dim=-1) - F.softmax(average_stats, dim=-1)
+            mean_avg, log_std_avg = self.mean_log_std(average_stats)
+            mean, log_std = self.mean_log_std(stats)
+            inv_var = th.exp(-2.0 * log_std)
+            mean_grad = (mean - mean_avg) * inv_var
+            log_std_grad = 1.0 - (th.exp(2.0 * log_std_avg) + (mean_avg - mean) ** 2) * inv_var
+            return self._stats_gradient(stats, mean_grad, log_std_grad)
+
     def sample(self, stats: th.Tensor, n_samples: int | None = None) -> th.Tensor:
         """
         Sample actions from ``f(.|phi)`` without gradient.
@@ -309,7 +386,10 @@ class ACERPolicy(BasePolicy):
         shape = th.Size([] if n_samples is None else [n_samples])
         with th.no_grad():
             if self.is_discrete:
-                return th.distributions.Categorical(logits=stats).sample(shape)
+                # the draws of Categorical(logits=stats).sample(shape), without its per-call argument checks
+                probs = F.softmax(stats, dim=-1).reshape(-1, stats.shape[-1])  # (..., n_actions) -> (N, n_actions)
+                samples = th.multinomial(probs, shape.numel(), replacement=True).T  # (n, N)
+                return samples.reshape(shape + stats.shape[:-1])
             mean, log_std = self.mean_log_std(stats)
             return mean + log_std.exp() * th.randn(shape + mean.shape, device=mean.device, dtype=mean.dtype)
 
@@ -391,6 +471,12 @@ class ACERPolicy(BasePolicy):
 
         :param decay: ``alpha`` in [0, 1]
         """
+        average, online = self._average_pairs
+        with th.no_grad():
+            th._foreach_lerp_(average, online, 1.0 - decay)
+
+    def _policy_head_parameters(self) -> tuple[list[th.Tensor], list[th.Tensor]]:
+        """The average network's parameters and, in the same order, the online ones they average."""
         online: list[th.Tensor] = [
             *self.features_extractor.parameters(),
             *self.mlp_extractor.policy_net.parameters(),
@@ -405,8 +491,7 @@ class ACERPolicy(BasePolicy):
             *avg.action_net.parameters(),
             *([] if avg.log_std is None else [avg.log_std]),
         ]
-        with th.no_grad():
-            th._foreach_lerp_(average, online, 1.0 - decay)
+        return average, online
 
 
 def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:

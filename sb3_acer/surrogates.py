@@ -73,6 +73,48 @@ def discrete_policy_surrogate(
     return PolicySurrogate(truncated, correction, truncated_weight)
 
 
+def discrete_policy_gradient(
+    log_probs: th.Tensor,
+    behaviour_log_probs: th.Tensor,
+    actions: th.Tensor,
+    q_ret: th.Tensor,
+    q_values: th.Tensor,
+    truncation_clip: float,
+) -> tuple[PolicySurrogate, th.Tensor]:
+    """
+    :func:`discrete_policy_surrogate` and, in closed form (no autograd), the gradient ``g`` of each
+    row's ``truncated + correction`` w.r.t. the logits ``phi``, where ``log_probs = log_softmax(phi)``::
+
+        G(a) = d(truncated + correction) / d log pi(a)
+             = min(c, rho_t) 1[a = a_t] (Q^ret_t - V_t) + [1 - c / rho_t(a)]_+ pi(a) (Q(x_t, a) - V_t)
+        g(a) = G(a) - pi(a) sum_b G(b)        (chain rule through log_softmax)
+
+    :func:`discrete_policy_surrogate` with autograd is the reference it is tested against.
+
+    :param log_probs: ``log pi(.|x_t) = log_softmax(phi)``, ``(N, n_actions)``
+    :param behaviour_log_probs: ``log mu(.|x_t)``, ``(N, n_actions)``
+    :param actions: taken actions ``a_t``, ``(N,)`` (integers)
+    :param q_ret: Retrace targets, ``(N,)``
+    :param q_values: ``Q(x_t, .)``, ``(N, n_actions)``
+    :param truncation_clip: ``c`` >= 0
+    :return: the per-row surrogates (no gradient) and ``g``, ``(N, n_actions)``
+    """
+    with th.no_grad():
+        actions = actions.long().view(-1, 1)
+        probs = log_probs.exp()
+        values = (probs * q_values).sum(dim=-1, keepdim=True)  # (N, 1)
+        ratios = importance_ratio(log_probs, behaviour_log_probs)  # (N, n_actions)
+        truncated_weight = th.clamp(ratios.gather(1, actions), max=truncation_clip)  # (N, 1)
+        truncated_grad = truncated_weight * (q_ret.view(-1, 1) - values)  # d truncated / d log pi(a_t), (N, 1)
+        # [1 - c / rho]_+ pi(a) (Q(x_t, a) - V_t) = d correction / d log pi(a), (N, n_actions)
+        correction_grad = th.clamp(1.0 - truncation_clip / ratios, min=0.0) * probs * (q_values - values)
+        truncated = truncated_grad.squeeze(1) * log_probs.gather(1, actions).squeeze(1)
+        correction = (correction_grad * log_probs).sum(dim=-1)
+        log_prob_grad = correction_grad.scatter_add(1, actions, truncated_grad)  # G, (N, n_actions)
+        grad = log_prob_grad - probs * log_prob_grad.sum(dim=-1, keepdim=True)
+    return PolicySurrogate(truncated, correction, truncated_weight.squeeze(1)), grad
+
+
 def continuous_policy_surrogate(
     log_prob_taken: th.Tensor,
     behaviour_log_prob_taken: th.Tensor,

@@ -82,12 +82,17 @@ def retrace_targets(
     shapes = {t.shape for t in (rewards, next_values, q_taken, traces, ends)}
     if len(shapes) != 1 or rewards.dim() != 2:
         raise ValueError(f"retrace_targets expects tensors of one shape (T, B), got {sorted(map(tuple, shapes))}")
-    rewards, next_values, q_taken, traces, ends = (t.detach() for t in (rewards, next_values, q_taken, traces, ends))
-    n_steps = rewards.shape[0]
-    q_ret = th.empty_like(rewards)
-    # traces[t+1] * (q_ret[t+1] - q_taken[t+1]); zero beyond the segment
-    correction = th.zeros_like(rewards[0])
-    for step in reversed(range(n_steps)):
-        q_ret[step] = rewards[step] + gamma * next_values[step] + gamma * (1.0 - ends[step]) * correction
-        correction = traces[step] * (q_ret[step] - q_taken[step])
-    return q_ret
+    with th.no_grad():
+        one_step = rewards + gamma * next_values  # r_t + gamma V(x_{t+1}), (T, B)
+        continues = gamma * (1.0 - ends)  # (T, B)
+        # The recursion, on the correction term c_t = traces[t] * (q_ret[t] - q_taken[t]) (c_T = 0):
+        #   q_ret[t] = one_step[t] + continues[t] * c_{t+1}
+        #   c_t = traces[t] * (one_step[t] - q_taken[t]) + traces[t] * continues[t] * c_{t+1}
+        # so that one tensor operation per step is left in the Python loop.
+        offsets = (traces * (one_step - q_taken)).unbind()  # T rows (B,)
+        factors = (traces * continues).unbind()  # T rows (B,)
+        corrections = [th.zeros_like(rewards[0])]  # c_T, c_{T-1}, ..., c_1
+        for step in range(rewards.shape[0] - 1, 0, -1):
+            corrections.append(th.addcmul(offsets[step], factors[step], corrections[-1]))
+        next_corrections = th.stack(corrections[::-1])  # c_{t+1} for t = 0..T-1, (T, B)
+        return th.addcmul(one_step, continues, next_corrections)

@@ -211,6 +211,7 @@ def _yaml_cases() -> list[Any]:
 
 
 def test_yaml_entries() -> None:
+    """Every required entry is there, each says whether it was measured, and the special entries use the right policy."""
     with open(CONFIG) as file:
         text = file.read()
     entries = yaml.safe_load(text)
@@ -218,14 +219,7 @@ def test_yaml_entries() -> None:
     expected |= {"LunarLanderContinuous-v3", "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"}
     expected |= {"PointMaze_UMaze-v3"}
     assert set(entries) == expected
-    assert text.count("# untuned starting point") == len(entries)
-    assert "# Tuned" not in text
-    assert entries["CartPole-v1"] == dict(
-        n_envs=8, n_timesteps=1e5, policy="MlpPolicy", n_steps=5, buffer_size=20000, replay_ratio=4, replay_start=500
-    )
-    pendulum = entries["Pendulum-v1"]
-    assert (pendulum["n_envs"], pendulum["n_steps"], pendulum["replay_ratio"], pendulum["batch_size"]) == (2, 5, 8, 16)
-    assert (pendulum["gamma"], pendulum["buffer_size"], pendulum["n_timesteps"]) == (0.95, 20000, 5e4)
+    assert text.count("# untuned starting point") + text.count("# Tuned") == len(entries)
     assert entries["atari"]["policy"] == "CnnPolicy" and entries["atari"]["frame_stack"] == 4
     assert entries["PointMaze_UMaze-v3"]["policy"] == "MultiInputPolicy"
 
@@ -255,7 +249,9 @@ def test_train_saves_model_config_and_buffer(trained: Path) -> None:
     for name in ("CartPole-v1.zip", "replay_buffer.pkl", "evaluations.npz", "CartPole-v1/config.yml"):
         assert (run / name).is_file(), name
     model = ACER.load(run / "CartPole-v1.zip")
-    assert model.num_timesteps == 2000 and model.n_steps == 5 and model.replay_ratio == 4
+    with open(CONFIG) as file:
+        entry = yaml.safe_load(file)["CartPole-v1"]
+    assert model.num_timesteps == 2000 and model.n_steps == entry["n_steps"] and model.replay_ratio == entry["replay_ratio"]
     assert model.buffer_size == 4000 and model.replay_start == 200  # -params overrode the YAML
 
 

@@ -1,0 +1,134 @@
+"""
+Closed-form gradients w.r.t. the distribution statistics phi, used by the update instead of autograd, against
+autograd of the reference functions: the eq. 9 surrogate, the policy entropy, and the KL to the average policy (k).
+"""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from torch.nn import functional as F
+
+from sb3_acer.policies import LOG_STD_MAX, LOG_STD_MIN, ACERPolicy
+from sb3_acer.surrogates import discrete_policy_gradient, discrete_policy_surrogate
+
+
+def _autograd(fn, stats: th.Tensor) -> th.Tensor:
+    """Reference: the gradient of ``fn(stats).sum()`` w.r.t. ``stats`` (each row's output depends on its row only)."""
+    leaf = stats.detach().clone().requires_grad_(True)
+    total = fn(leaf).sum()
+    if not total.requires_grad:  # does not depend on phi (the entropy of a fixed-std Gaussian)
+        return th.zeros_like(stats)
+    return th.autograd.grad(total, leaf)[0]
+
+
+def _discrete_problem(n_rows: int, n_actions: int, seed: int) -> dict[str, th.Tensor]:
+    """Random float64 logits (some near-deterministic rows), behaviour log-probabilities, actions, Q and Q^ret."""
+    gen = th.Generator().manual_seed(seed)
+    logits = th.randn(n_rows, n_actions, generator=gen, dtype=th.float64) * 2.0
+    logits[: n_rows // 4] *= 15.0  # near-deterministic pi: ratios far from 1, exercising the clamps
+    behaviour_logits = th.randn(n_rows, n_actions, generator=gen, dtype=th.float64) * 2.0
+    return dict(
+        logits=logits,
+        behaviour_log_probs=F.log_softmax(behaviour_logits, dim=-1),
+        actions=th.randint(n_actions, (n_rows,), generator=gen),
+        q_ret=th.randn(n_rows, generator=gen, dtype=th.float64) * 3.0,
+        q_values=th.randn(n_rows, n_actions, generator=gen, dtype=th.float64) * 3.0,
+    )
+
+
+@pytest.mark.parametrize("clip", [0.0, 0.5, 1.0, 10.0, 1e6])
+@pytest.mark.parametrize("n_actions", [2, 5])
+def test_discrete_policy_gradient_matches_autograd_of_the_surrogate(clip: float, n_actions: int) -> None:
+    """Reference: discrete_policy_surrogate (its values) and autograd of its truncated + correction w.r.t. the logits."""
+    for seed in range(3):
+        p = _discrete_problem(64, n_actions, seed)
+        args = (p["behaviour_log_probs"], p["actions"], p["q_ret"], p["q_values"], clip)
+
+        def objective(logits: th.Tensor, args=args) -> th.Tensor:
+            surrogate = discrete_policy_surrogate(F.log_softmax(logits, dim=-1), *args)
+            return surrogate.truncated + surrogate.correction
+
+        reference = discrete_policy_surrogate(F.log_softmax(p["logits"], dim=-1), *args)
+        surrogate, grad = discrete_policy_gradient(F.log_softmax(p["logits"], dim=-1), *args)
+        for name in ("truncated", "correction", "truncated_weight"):
+            th.testing.assert_close(getattr(surrogate, name), getattr(reference, name), rtol=1e-12, atol=1e-12)
+        th.testing.assert_close(grad, _autograd(objective, p["logits"]), rtol=1e-10, atol=1e-12)
+        assert not grad.requires_grad
+
+
+def _policy(discrete: bool, learn_std: bool = True, action_dim: int = 3) -> ACERPolicy:
+    action_space = spaces.Discrete(4) if discrete else spaces.Box(-1.0, 1.0, (action_dim,), dtype=np.float32)
+    observation_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+    return ACERPolicy(observation_space, action_space, lambda _: 1e-3, learn_std=learn_std, log_std_init=-0.5)
+
+
+def _stats(policy: ACERPolicy, n_rows: int, seed: int) -> th.Tensor:
+    """Random float64 phi; for a learned log-std, some entries below LOG_STD_MIN and above LOG_STD_MAX (clamped)."""
+    gen = th.Generator().manual_seed(seed)
+    width = policy.action_dim * (2 if not policy.is_discrete and policy.learn_std else 1)
+    stats = th.randn(n_rows, width, generator=gen, dtype=th.float64) * 2.0
+    if not policy.is_discrete and policy.learn_std:
+        log_std = stats[:, policy.action_dim :]
+        log_std[0] = LOG_STD_MIN - 3.0
+        log_std[1] = LOG_STD_MAX + 1.0
+        log_std[2, 0] = LOG_STD_MAX + 0.5
+    return stats
+
+
+CASES = [
+    pytest.param(dict(discrete=True), id="discrete"),
+    pytest.param(dict(discrete=False, learn_std=True), id="box-learned-std"),
+    pytest.param(dict(discrete=False, learn_std=False), id="box-fixed-std"),
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_entropy_gradient_matches_autograd(case: dict) -> None:
+    """Reference: autograd of ACERPolicy.entropy (the clamp of the log-std included)."""
+    policy = _policy(**case).double()
+    for seed in range(3):
+        stats = _stats(policy, 32, seed)
+        th.testing.assert_close(policy.entropy_gradient(stats), _autograd(policy.entropy, stats), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_kl_gradient_matches_autograd(case: dict) -> None:
+    """Reference: autograd of ACERPolicy.kl_from_average w.r.t. phi (k of eq. 11), phi_avg held fixed."""
+    policy = _policy(**case).double()
+    for seed in range(3):
+        stats, average_stats = _stats(policy, 32, seed), _stats(policy, 32, seed + 100)
+        expected = _autograd(lambda phi, avg=average_stats: policy.kl_from_average(avg, phi), stats)
+        th.testing.assert_close(policy.kl_gradient(average_stats, stats), expected, rtol=1e-10, atol=1e-12)
+        # at phi = phi_avg the KL is minimal: k = 0 (where the log-std is not clamped)
+        same = policy.kl_gradient(stats, stats)
+        if policy.is_discrete or not policy.learn_std:
+            th.testing.assert_close(same, th.zeros_like(same), rtol=0, atol=1e-12)
+
+
+def test_discrete_sample_draws_what_categorical_draws() -> None:
+    """Reference: th.distributions.Categorical(logits).sample(shape) with the same generator state."""
+    policy = _policy(discrete=True)
+    stats = th.randn(7, 4) * 3.0
+    for shape in (None, 1, 5):
+        th.manual_seed(3)
+        expected = th.distributions.Categorical(logits=stats).sample(th.Size([] if shape is None else [shape]))
+        th.manual_seed(3)
+        th.testing.assert_close(policy.sample(stats, shape), expected, rtol=0, atol=0)
+
+
+def test_update_clip_grad_norm_matches_torch() -> None:
+    """Reference: th.nn.utils.clip_grad_norm_ (the returned norm and the scaled gradients), clipping and not."""
+    from sb3_acer.acer import _clip_grad_norm_
+
+    gen = th.Generator().manual_seed(0)
+    shapes = [(64, 4), (64,), (2, 64), (2,)]
+    for max_norm in (0.1, 1e6):
+        grads = [th.randn(shape, generator=gen) for shape in shapes]
+        ours = [th.zeros(shape, requires_grad=True) for shape in shapes]
+        theirs = [th.zeros(shape, requires_grad=True) for shape in shapes]
+        for a, b, grad in zip(ours, theirs, grads):
+            a.grad, b.grad = grad.clone(), grad.clone()
+        th.testing.assert_close(_clip_grad_norm_(ours, max_norm), th.nn.utils.clip_grad_norm_(theirs, max_norm))
+        for a, b in zip(ours, theirs):
+            th.testing.assert_close(a.grad, b.grad)
