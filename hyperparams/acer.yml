@@ -154,7 +154,8 @@ Humanoid-v5:
   <<: *mujoco-defaults
   n_timesteps: !!float 2e6
 
-# untuned starting point
+# untuned starting point; measured once (1 seed, 30k steps, not 5e5): success rate 0.82 over 50
+# deterministic evaluation episodes (info['success'] at the last step; random policy 0.08)
 # gymnasium-robotics maze, Dict observations (observation, achieved_goal, desired_goal).
 # scripts/train.py imports gymnasium_robotics when this env is asked for (as --gym-packages
 # gymnasium_robotics would). The reward is sparse (1 at the goal) and, with the default

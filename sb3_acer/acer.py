@@ -69,7 +69,7 @@ def _clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> th.Tensor:
     """
     grads = [param.grad for param in parameters if param.grad is not None]
     if not grads:
-        return th.zeros(())
+        return th.zeros((), device=parameters[0].device if parameters else None)
     with th.no_grad():
         total_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads)))
         th._foreach_mul_(grads, th.clamp(max_norm / (total_norm + 1e-6), max=1.0))

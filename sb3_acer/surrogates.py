@@ -105,7 +105,7 @@ def discrete_policy_gradient(
         values = (probs * q_values).sum(dim=-1, keepdim=True)  # (N, 1)
         ratios = importance_ratio(log_probs, behaviour_log_probs)  # (N, n_actions)
         truncated_weight = th.clamp(ratios.gather(1, actions), max=truncation_clip)  # (N, 1)
-        truncated_grad = truncated_weight * (q_ret.view(-1, 1) - values)  # d truncated / d log pi(a_t), (N, 1)
+        truncated_grad = truncated_weight * (q_ret.reshape(-1, 1) - values)  # d truncated / d log pi(a_t), (N, 1)
         # [1 - c / rho]_+ pi(a) (Q(x_t, a) - V_t) = d correction / d log pi(a), (N, n_actions)
         correction_grad = th.clamp(1.0 - truncation_clip / ratios, min=0.0) * probs * (q_values - values)
         truncated = truncated_grad.squeeze(1) * log_probs.gather(1, actions).squeeze(1)

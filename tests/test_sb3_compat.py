@@ -123,6 +123,22 @@ def test_average_policy_is_polyak_average(env_id: str) -> None:
         th.testing.assert_close(new[avg], 0.25 * state[avg] + 0.75 * state[online], msg=avg)
 
 
+def test_average_update_after_load_and_set_parameters(tmp_path: Path) -> None:
+    """The average update keeps reaching the average network of a loaded model and after set_parameters / .to()."""
+    model = ACER("MlpPolicy", "CartPole-v1", seed=0, **FAST)
+    model.learn(60)
+    model.save(tmp_path / "model")
+    loaded = ACER.load(tmp_path / "model", device="cpu")
+    other = ACER("MlpPolicy", "CartPole-v1", seed=1, **FAST)
+    other.set_parameters(model.get_parameters())
+    other.policy.to("cpu")
+    for policy in (loaded.policy, other.policy):
+        before = policy.average_policy.action_net.weight.detach().clone()
+        online = policy.action_net.weight.detach().clone()
+        policy.update_average(0.25)
+        th.testing.assert_close(policy.average_policy.action_net.weight, 0.25 * before + 0.75 * online)
+
+
 # ---------------------------------------------------------------------------------------------- env handling
 
 
