@@ -448,7 +448,7 @@ class ACER(OffPolicyAlgorithm):
             values_all = (F.softmax(stats_all, dim=-1) * q_all).sum(dim=-1)  # V = sum_a pi(a) Q(x, a)
         actions = batch.actions.flatten().long()  # (T, B) -> (T * B,)
         taken = actions.unsqueeze(1)  # (T * B, 1)
-        behaviour_log_probs = batch.behaviour_stats.view(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
+        behaviour_log_probs = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
         log_probs = F.log_softmax(phi, dim=-1)
         q_taken = q_values.gather(1, taken).squeeze(1)
         ratio = importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
@@ -475,8 +475,8 @@ class ACER(OffPolicyAlgorithm):
         n_rows = n_steps * n_seg
         policy = self.policy
         phi = phi.detach().requires_grad_(True)  # the leaf of the surrogate's gradient
-        actions = batch.actions.view(n_rows, -1)  # (T, B, d) -> (T * B, d)
-        behaviour_stats = batch.behaviour_stats.view(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
+        actions = batch.actions.reshape(n_rows, -1)  # (T, B, d) -> (T * B, d)
+        behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
         sampled = policy.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
         # (2, T * B, d) -> Q~ (2, T * B): at the taken and at the sampled action
         q_tilde, values = policy.dueling_q_values(phi, latent_all[:n_rows], th.stack([actions, sampled]), self.n_sdn_samples)

@@ -197,11 +197,12 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         self.terminated[row] = done & ~truncated
         self.truncated[row] = truncated
         self.behaviour_stats[row] = behaviour_stats
-        for env_idx in range(self.n_envs):
-            self.terminal_observations.pop((row, env_idx), None)
-            if truncated[env_idx]:
-                # reshaped like a stored row: a Discrete observation comes as () per env, is stored as (1,)
-                self.terminal_observations[(row, env_idx)] = _env_obs(next_obs, env_idx, self.next_observation)
+        if self.terminal_observations:  # the overwritten row's terminal observations go with it
+            for env_idx in range(self.n_envs):
+                self.terminal_observations.pop((row, env_idx), None)
+        for env_idx in np.flatnonzero(truncated):
+            # reshaped like a stored row: a Discrete observation comes as () per env, is stored as (1,)
+            self.terminal_observations[(row, int(env_idx))] = _env_obs(next_obs, int(env_idx), self.next_observation)
 
         def copy_next(store: np.ndarray, value: np.ndarray) -> None:
             store[:] = np.asarray(value).reshape(store.shape)
@@ -295,14 +296,31 @@ class TrajectoryReplayBuffer(ReplayBuffer):
 
         observations = _map_obs(assemble, gathered, self.next_observation, *terminal)
         observations = self._normalize_obs(observations, env)  # type: ignore[arg-type]
+        actions = self.actions[rows, envs].astype(np.float32)  # integers below 2**24 are exact in float32
+        # (T, B, 3 + p + d): rewards, terminated, truncated, mu statistics and actions, one host-device copy
+        steps = self._as_tensor(
+            np.concatenate(
+                [
+                    self._normalize_reward(self.rewards[rows, envs], env)[..., None],
+                    self.terminated[rows, envs][..., None],
+                    truncated[..., None],
+                    self.behaviour_stats[rows, envs],
+                    actions.reshape(*rows.shape, -1),
+                ],
+                axis=-1,
+                dtype=np.float32,
+            )
+        )
+        n_behaviour = self.behaviour_dim
+        step_actions = steps[..., 3 + n_behaviour :]  # (T, B, d), or (T, B, 1) for discrete actions
         return TrajectorySamples(
             observations=_map_obs(self._as_tensor, observations),
-            actions=self._as_tensor(self.actions[rows, envs]),
-            rewards=self._as_tensor(self._normalize_reward(self.rewards[rows, envs], env)),
-            terminated=self._as_tensor(self.terminated[rows, envs]),
-            truncated=self._as_tensor(truncated),
-            behaviour_stats=self._as_tensor(self.behaviour_stats[rows, envs]),
-            truncated_index=self._as_tensor(trunc_t * len(env_indices) + trunc_b).long(),
+            actions=step_actions.squeeze(-1).long() if self.actions.ndim == 2 else step_actions,
+            rewards=steps[..., 0],
+            terminated=steps[..., 1],
+            truncated=steps[..., 2],
+            behaviour_stats=steps[..., 3 : 3 + n_behaviour],
+            truncated_index=self._as_tensor(trunc_t * n_seg + trunc_b),
         )
 
     def _as_tensor(self, array: np.ndarray) -> th.Tensor:
