@@ -121,7 +121,9 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# untuned starting point (the MuJoCo entries share these settings)
+# untuned starting point (the MuJoCo entries share these settings). Measured at 50k steps only (not 1e6),
+# 1 seed, scripts/benchmark.py protocol: final eval 597 (PPO zoo HalfCheetah-v4 settings: 2208). With
+# normalize: true and log_std_init=-1.0: 1022 (seed 0) and 193 (seed 1), so no robust gain; not changed here.
 HalfCheetah-v5: &mujoco-defaults
   n_envs: 2
   n_timesteps: !!float 1e6
@@ -137,9 +139,14 @@ HalfCheetah-v5: &mujoco-defaults
   truncation_clip: 5.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# untuned starting point
+# untuned starting point (one setting tried against the shared defaults, 1 seed, 50k steps only,
+# scripts/benchmark.py protocol): final eval 1212 with normalize: true and log_std_init=-1.0, 507 with the
+# shared defaults
+# (PPO with the zoo Hopper-v4 settings: 991). One seed: treat as a starting point.
 Hopper-v5:
   <<: *mujoco-defaults
+  normalize: true
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # untuned starting point
 Walker2d-v5:

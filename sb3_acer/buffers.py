@@ -200,9 +200,9 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         if self.terminal_observations:  # the overwritten row's terminal observations go with it
             for env_idx in range(self.n_envs):
                 self.terminal_observations.pop((row, env_idx), None)
-        for env_idx in np.flatnonzero(truncated):
+        for cut_env in np.flatnonzero(truncated).tolist():
             # reshaped like a stored row: a Discrete observation comes as () per env, is stored as (1,)
-            self.terminal_observations[(row, int(env_idx))] = _env_obs(next_obs, int(env_idx), self.next_observation)
+            self.terminal_observations[(row, cut_env)] = _env_obs(next_obs, cut_env, self.next_observation)
 
         def copy_next(store: np.ndarray, value: np.ndarray) -> None:
             store[:] = np.asarray(value).reshape(store.shape)
