@@ -103,12 +103,15 @@ def is_atari(env_id: str) -> bool:
 
 
 def raw_hyperparams(algo: str, env_id: str, acer_yml: str) -> dict[str, Any] | None:
-    """The YAML entry of ``env_id`` (or ``atari``), or None if the file or the entry is missing."""
+    """The YAML entry of ``env_id`` (or ``atari``; a peer's ``-v4`` entry for a ``-v5`` env), or None if missing."""
     path = yaml_path(algo, acer_yml)
     if not path.exists():
         return None
     entries = yaml.safe_load(path.read_text()) or {}
     key = env_id if env_id in entries else ("atari" if is_atari(env_id) and "atari" in entries else None)
+    previous = env_id[:-1] + str(int(env_id[-1]) - 1) if env_id[-2:] == "v5" else None
+    if key is None and algo != "acer" and previous in entries:
+        key = previous  # rl-zoo3 2.9 tunes MuJoCo peers on -v4 only: same tasks, used for the -v5 envs
     return None if key is None else dict(entries[key])
 
 
