@@ -17,6 +17,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
+from helpers import assert_same
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -444,25 +445,6 @@ def test_acer_dict_and_image_observations_stored_per_key() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- persistence
-
-
-def assert_same(a: Any, b: Any, path: str = "buffer") -> None:
-    assert type(a) is type(b), path
-    if isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and a.shape == b.shape, path
-        np.testing.assert_array_equal(a, b, err_msg=path)
-    elif isinstance(a, dict):
-        assert set(a) == set(b), path
-        for key in a:
-            assert_same(a[key], b[key], f"{path}[{key!r}]")
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            assert_same(x, y, f"{path}[{i}]")
-    elif isinstance(a, (spaces.Space, th.device)):
-        assert a == b, path
-    else:
-        assert a == b, path
 
 
 @pytest.mark.parametrize("dict_obs", [False, True])
