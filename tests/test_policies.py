@@ -1,0 +1,71 @@
+"""Policy maths against independent references: torch.distributions, and Monte Carlo for the dueling network."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from torch.distributions import Categorical, Normal, kl_divergence
+
+from sb3_acer.policies import ACERPolicy
+
+
+def make_policy(action_space: spaces.Space, **kwargs) -> ACERPolicy:
+    obs_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    return ACERPolicy(obs_space, action_space, lambda _: 1e-3, net_arch=[8], **kwargs)
+
+
+def test_discrete_kl_and_entropy_match_torch_distributions() -> None:
+    """KL[f(phi_avg) || f(phi)] and the entropy on logits equal torch's Categorical, incl. near-deterministic rows."""
+    th.manual_seed(0)
+    policy = make_policy(spaces.Discrete(4))
+    stats, average = th.randn(32, 4) * 3, th.randn(32, 4) * 3
+    stats[0] = th.tensor([40.0, -40.0, 0.0, 0.0])
+    expected_kl = kl_divergence(Categorical(logits=average), Categorical(logits=stats))
+    th.testing.assert_close(policy.kl_from_average(average, stats), expected_kl, rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(policy.entropy(stats), Categorical(logits=stats).entropy(), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("learn_std", [True, False])
+def test_gaussian_kl_entropy_and_log_prob_match_torch_distributions(learn_std: bool) -> None:
+    """Box statistics (mean and log-std, or mean with a fixed std): KL summed over dims, entropy, log-density."""
+    th.manual_seed(1)
+    policy = make_policy(spaces.Box(-1.0, 1.0, (3,), dtype=np.float32), learn_std=learn_std, log_std_init=-0.7)
+    n, d = 16, 3
+    mean, mean_avg = th.randn(n, d), th.randn(n, d)
+    log_std, log_std_avg = (th.randn(n, d) * 0.5, th.randn(n, d) * 0.5) if learn_std else (th.full((n, d), -0.7),) * 2
+    stats = th.cat([mean, log_std], -1) if learn_std else mean
+    average = th.cat([mean_avg, log_std_avg], -1) if learn_std else mean_avg
+    pi, pi_avg = Normal(mean, log_std.exp()), Normal(mean_avg, log_std_avg.exp())
+    th.testing.assert_close(policy.kl_from_average(average, stats), kl_divergence(pi_avg, pi).sum(-1), rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(policy.entropy(stats), pi.entropy().sum(-1), rtol=1e-5, atol=1e-5)
+    actions = th.randn(n, d) * 2
+    th.testing.assert_close(policy.log_prob(stats, actions), pi.log_prob(actions).sum(-1), rtol=1e-5, atol=1e-5)
+    behaviour = th.cat([mean, log_std], -1)
+    th.testing.assert_close(policy.behaviour_log_prob(behaviour, actions), pi.log_prob(actions).sum(-1), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("n_samples", [1, 5])
+def test_stochastic_dueling_network_expectation(n_samples: int) -> None:
+    """
+    Fig. 2: E[Q~(x, a)] = V(x) + A(x, a) - E_{u ~ pi}[A(x, u)]. The reference takes V and A from the heads directly
+    and E_pi[A] from an independent Monte Carlo estimate with torch's Normal; Q~ is averaged over many rows of one state.
+    """
+    th.manual_seed(2)
+    policy = make_policy(spaces.Box(-2.0, 3.0, (2,), dtype=np.float32), log_std_init=-0.5)
+    rows = 40_000
+    obs = th.rand(1, 3).expand(rows, 3)
+    with th.no_grad():
+        stats, latent = policy.statistics(obs)
+        action = th.tensor([[0.3, -1.4]])  # out of bounds on the second dim: A sees it clipped
+        q_tilde, values = policy.dueling_q_values(stats, latent, action.expand(rows, 2)[None], n_samples)
+        value = policy.value_net(latent[:1]).squeeze()
+        advantage = policy.advantage_net(th.cat([latent[:1], action.clamp(-1, 1)], -1)).squeeze()
+        mean, log_std = policy.mean_log_std(stats[:1])
+        u = Normal(mean, log_std.exp()).sample((rows,)).squeeze(1).clamp(-1, 1)
+        mean_advantage = policy.advantage_net(th.cat([latent[:1].expand(rows, -1), u], -1)).mean()
+    th.testing.assert_close(values, value.expand(rows))
+    expected = value + advantage - mean_advantage
+    spread = q_tilde[0].std() / rows**0.5
+    assert abs(q_tilde[0].mean() - expected) < 5 * spread + 1e-4
+    # the sample mean really varies with the draws (n = 1 and 5), so the comparison is not trivially exact
+    assert q_tilde[0].std() > 0
