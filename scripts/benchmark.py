@@ -15,6 +15,10 @@ Pairs without a zoo entry or with an incompatible action space (DQN on Box, SAC 
 Throughput (ACER ``replay_ratio=4`` against A2C, CartPole-v1, 8 envs, ``n_steps=20``)::
 
     python scripts/benchmark.py --throughput --timesteps 50000 --out benchmark_results/
+
+Tables and plots again from runs already made (say seeds run on different machines), without training::
+
+    python scripts/benchmark.py --envs HalfCheetah-v5 --algos acer ppo --from-jsonl seed0/runs.jsonl seed1/runs.jsonl
 """
 
 import argparse
@@ -398,12 +402,14 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
     lines = [
         f"### {env_id} ({budget:,} steps, threshold {threshold}, device {runs[0]['device']})",
         "",
-        f"| algo | seeds | final eval (mean ± std over seeds) | steps to {threshold} (median, seeds reached) "
+        f"| algo | seeds | final eval (mean ± std over seeds) | last {WINDOW} training episodes (mean over seeds) "
+        f"| steps to {threshold} (median, seeds reached) "
         "| wall s (median) | steps/s (median) | peak MB (median) | ACER/algo steps to threshold | ACER/algo steps/s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for algo, group in by_algo.items():
         evals = [r["eval_mean"] for r in group]
+        last_window = np.mean([np.mean(r["curve_returns"][-WINDOW:]) for r in group if r["curve_returns"]])
         median_steps = _median_steps(group)
         reached = sum(r["steps_to_threshold"] is not None for r in group)
         speed = float(np.median([r["steps_per_s"] for r in group]))
@@ -413,7 +419,8 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
             ratio_steps = _ratio(_median_steps(acer), median_steps, budget)
             ratio_speed = f"{np.median([r['steps_per_s'] for r in acer]) / speed:.2f}"
         lines.append(
-            f"| {algo} | {len(group)} | {np.mean(evals):.1f} ± {np.std(evals):.1f} | {steps_text} ({reached}/{len(group)}) "
+            f"| {algo} | {len(group)} | {np.mean(evals):.1f} ± {np.std(evals):.1f} | {last_window:.1f} "
+            f"| {steps_text} ({reached}/{len(group)}) "
             f"| {np.median([r['wall_s'] for r in group]):.1f} | {speed:.0f} "
             f"| {np.median([r['peak_mem_mb'] for r in group]):.0f} | {ratio_steps} | {ratio_speed} |"
         )
@@ -423,14 +430,24 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
 def report(records: list[dict[str, Any]], args: argparse.Namespace) -> str:
     """All env tables, with how they were made."""
     ok = [r for r in records if "error" not in r]
-    notes = (
-        f"Made with `python scripts/benchmark.py {' '.join(sys.argv[1:])}`. Final eval: deterministic, "
-        f"{args.eval_episodes} episodes on a separate env per seed. Steps to threshold: first env step at which the mean "
-        f"of the last {WINDOW} training episode returns reaches the threshold (a seed that never does counts as "
-        "infinite in the median). Wall time and steps/s: `learn()` only, one torch thread per run, "
-        f"{args.workers} runs in parallel, every algorithm on the same device (`--device {args.device}`; A2C and PPO "
-        "are usually faster on cpu). Peak memory: max RSS of the run's own worker process (a fresh process "
-        "per run, Python and torch included). Ratios below 1 in steps to threshold and above 1 in steps/s favour ACER."
+    if args.from_jsonl:
+        notes = (
+            f"Rebuilt with `python scripts/benchmark.py {' '.join(sys.argv[1:])}` from runs made earlier: each run's "
+            "settings (device, budget, hyperparameters) are in its JSONL record, and its wall time and steps/s depend on "
+            "how many runs shared the machine when it was made. "
+        )
+    else:
+        notes = (
+            f"Made with `python scripts/benchmark.py {' '.join(sys.argv[1:])}`. Final eval: deterministic, "
+            f"{args.eval_episodes} episodes on a separate env per seed. Wall time and steps/s: `learn()` only, one torch "
+            f"thread per run, {args.workers} runs in parallel, every algorithm on the same device (`--device "
+            f"{args.device}`; A2C and PPO are usually faster on cpu). "
+        )
+    notes += (
+        f"Steps to threshold: first env step at which the mean of the last {WINDOW} training episode returns reaches "
+        "the threshold (a seed that never does counts as infinite in the median). Peak memory: max RSS of the run's "
+        "own worker process (a fresh process per run, Python and torch included). Ratios below 1 in steps to threshold "
+        "and above 1 in steps/s favour ACER."
     )
     tables = [env_table(env_id, [r for r in ok if r["env"] == env_id], args.algos) for env_id in args.envs]
     failed = [
@@ -541,12 +558,42 @@ def _parse_threshold(text: str) -> tuple[str, float]:
     return env_id, float(value)
 
 
+def load_records(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """
+    The runs of ``--from-jsonl`` files that match ``--envs``, ``--algos`` and ``--seeds`` (each, when not given: all).
+    Fills unset ``args.envs`` and ``args.algos`` in order of appearance, ACER first.
+
+    :param args: the parsed command line
+    :return: the matching run records
+    """
+    records = [json.loads(line) for path in args.from_jsonl for line in path.read_text().splitlines() if line.strip()]
+    records = [
+        r
+        for r in records
+        if (args.envs is None or r["env"] in args.envs)
+        and (args.algos is None or r["algo"] in args.algos)
+        and (args.seeds is None or r["seed"] in args.seeds)
+    ]
+    if not records:
+        files = ", ".join(str(path) for path in args.from_jsonl)
+        raise ValueError(f"--from-jsonl: no run with --envs {args.envs} --algos {args.algos} --seeds {args.seeds} in {files}")
+    keys = [(r["env"], r["algo"], r["seed"]) for r in records]
+    repeated = sorted({key for key in keys if keys.count(key) > 1})
+    if repeated:
+        raise ValueError(f"--from-jsonl: (env, algo, seed) {repeated[0]} appears more than once; it would count twice")
+    args.envs = args.envs or list(dict.fromkeys(r["env"] for r in records))
+    args.algos = args.algos or sorted(dict.fromkeys(r["algo"] for r in records), key=lambda algo: algo != "acer")
+    return records
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["CartPole-v1"])
-    parser.add_argument("--algos", nargs="+", default=["acer", "ppo", "a2c"], choices=["acer", *ALGOS])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--envs", nargs="+", default=None, help="default: CartPole-v1 (--from-jsonl: every env in the files)")
+    parser.add_argument(
+        "--algos", nargs="+", default=None, choices=["acer", *ALGOS], help="default: acer ppo a2c (--from-jsonl: all)"
+    )
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="default: 0 1 2 (--from-jsonl: all)")
     parser.add_argument("--timesteps", type=int, default=None, help="budget per run (default: ACER YAML n_timesteps)")
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--threshold", action="append", default=[], metavar="ENV=VALUE", help="override a return threshold")
@@ -558,7 +605,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
     parser.add_argument("--throughput", action="store_true", help="ACER vs A2C training steps/s on CartPole-v1 instead")
     parser.add_argument("--repeats", type=int, default=3, help="--throughput: alternating ACER/A2C pairs (median)")
+    parser.add_argument(
+        "--from-jsonl", nargs="+", type=Path, default=[], metavar="JSONL", help="no training: tables and plots from these runs"
+    )
     args = parser.parse_args(argv)
+    for path in args.from_jsonl:
+        if not path.is_file():
+            parser.error(f"--from-jsonl: no such file {str(path)!r}")
+    if not args.from_jsonl:
+        args.envs = args.envs or ["CartPole-v1"]
+        args.algos = args.algos or ["acer", "ppo", "a2c"]
+        args.seeds = [0, 1, 2] if args.seeds is None else args.seeds
     for text in args.threshold:
         _parse_threshold(text)
     return args
@@ -577,8 +634,11 @@ def main(argv: list[str] | None = None) -> None:
             f"A2C {result['a2c_steps_per_s']:.0f}, ratio ACER/A2C {result['ratio_acer_over_a2c']:.2f}"
         )
         return
-    specs = plan_runs(args)
-    records = run_all(specs, args.workers, args.out / "runs.jsonl")
+    if args.from_jsonl:
+        records = load_records(args)
+        (args.out / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    else:
+        records = run_all(plan_runs(args), args.workers, args.out / "runs.jsonl")
     table = report(records, args)
     (args.out / "table.md").write_text(table)
     print("\n" + table)

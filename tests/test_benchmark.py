@@ -48,6 +48,22 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
     assert "| acer |" in result.stdout
     assert (out / "curves_CartPole-v1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
+    # the same tables again from the JSONL, without training; one algo selected
+    rebuilt = tmp_path / "rebuilt"
+    _run("--from-jsonl", str(out / "runs.jsonl"), "--algos", "a2c", "--out", str(rebuilt))
+    # the a2c row up to its ratio-to-ACER columns, which need the acer row
+    a2c_row = next(line for line in table.splitlines() if line.startswith("| a2c |")).rsplit("|", 3)[0]
+    rebuilt_table = (rebuilt / "table.md").read_text()
+    assert a2c_row in rebuilt_table and "| acer |" not in rebuilt_table and "Rebuilt" in rebuilt_table
+    assert [json.loads(line)["algo"] for line in (rebuilt / "runs.jsonl").read_text().splitlines()] == ["a2c"]
+    # a run given twice would count twice: refused, naming it
+    twice = subprocess.run(
+        [sys.executable, str(SCRIPT), "--from-jsonl", str(out / "runs.jsonl"), str(out / "runs.jsonl"), "--out", str(rebuilt)],
+        capture_output=True,
+        text=True,
+    )
+    assert twice.returncode != 0 and "appears more than once" in twice.stderr
+
 
 def test_benchmark_throughput_smoke(tmp_path: Path) -> None:
     _run("--throughput", "--timesteps", "800", "--repeats", "1", "--device", "cpu", "--out", str(tmp_path))
