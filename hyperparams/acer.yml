@@ -121,9 +121,9 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# untuned starting point (the MuJoCo entries share these settings). Measured at 50k steps only (not 1e6),
-# 1 seed, scripts/benchmark.py protocol: final eval 597 (PPO zoo HalfCheetah-v4 settings: 2208). With
-# normalize: true and log_std_init=-1.0: 1022 (seed 0) and 193 (seed 1), so no robust gain; not changed here.
+# untuned starting point (the MuJoCo entries share these settings). scripts/benchmark.py protocol, 300k steps:
+# final eval 4571 (seed 0) and 1617 (seed 1); PPO with the zoo HalfCheetah-v4 settings 4644 and 4156, SAC 8054
+# (seed 0). Earlier at 50k: normalize: true with log_std_init=-1.0 gave 1022 (seed 0) and 193 (seed 1), no robust gain.
 HalfCheetah-v5: &mujoco-defaults
   n_envs: 2
   n_timesteps: !!float 1e6
@@ -139,10 +139,9 @@ HalfCheetah-v5: &mujoco-defaults
   truncation_clip: 5.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# untuned starting point (one setting tried against the shared defaults, 1 seed, 50k steps only,
-# scripts/benchmark.py protocol): final eval 1212 with normalize: true and log_std_init=-1.0, 507 with the
-# shared defaults
-# (PPO with the zoo Hopper-v4 settings: 991). One seed: treat as a starting point.
+# untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
+# normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
+# final eval 2581 (seed 0) and 1765 (seed 1); PPO with the zoo Hopper-v4 settings 1015 and 1004, SAC 3231 (seed 0).
 Hopper-v5:
   <<: *mujoco-defaults
   normalize: true
