@@ -296,8 +296,8 @@ class TrajectoryReplayBuffer(ReplayBuffer):
 
         observations = _map_obs(assemble, gathered, self.next_observation, *terminal)
         observations = self._normalize_obs(observations, env)  # type: ignore[arg-type]
-        actions = self.actions[rows, envs].astype(np.float32)  # integers below 2**24 are exact in float32
-        # (T, B, 3 + p + d): rewards, terminated, truncated, mu statistics and actions, one host-device copy
+        # (T, B, 3 + p + d): rewards, terminated, truncated, mu statistics and actions, one host-device copy; the cast to
+        # float32 happens once, in the concatenation (integer actions below 2**24 are exact in float32)
         steps = self._as_tensor(
             np.concatenate(
                 [
@@ -305,7 +305,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
                     self.terminated[rows, envs][..., None],
                     truncated[..., None],
                     self.behaviour_stats[rows, envs],
-                    actions.reshape(*rows.shape, -1),
+                    self.actions[rows, envs].reshape(*rows.shape, -1),
                 ],
                 axis=-1,
                 dtype=np.float32,
