@@ -1,5 +1,8 @@
 """ACER: Sample Efficient Actor-Critic with Experience Replay (Wang et al., 2017, arXiv:1611.01224)."""
 
+import io
+import pathlib
+import pickle
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -10,16 +13,24 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    RolloutReturn,
+    Schedule,
+    TrainFreq,
+    TrainFrequencyUnit,
+)
+from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_acer.buffers import TensorObs, TrajectoryReplayBuffer, TrajectorySamples
+from sb3_acer.buffers import TensorObs, TrajectoryReplayBuffer, TrajectorySamples, check_replay_buffer
 from sb3_acer.frame_stack import select_replay_buffer
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
-from sb3_acer.targets import importance_ratio, retrace_targets, retrace_traces
+from sb3_acer.targets import importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
 from sb3_acer.trust_region import trust_region_projection
 
 SelfACER = TypeVar("SelfACER", bound="ACER")
@@ -171,6 +182,7 @@ class ACER(OffPolicyAlgorithm):
             average_decay=average_decay,
             n_sdn_samples=n_sdn_samples,
             action_noise=action_noise,
+            buffer_size=buffer_size,
         )
         super().__init__(
             policy,
@@ -210,6 +222,19 @@ class ACER(OffPolicyAlgorithm):
             self._setup_model()
 
     def _setup_model(self) -> None:
+        # ``ACER.load(path, n_steps=k, ...)`` sets the overrides in ``__dict__`` after ``__init__``: check them again
+        _check_arguments(
+            n_steps=self.n_steps,
+            batch_size=self.batch_size,
+            replay_ratio=self.replay_ratio,
+            replay_start=self.replay_start,
+            truncation_clip=self.truncation_clip,
+            trust_region_delta=self.trust_region_delta,
+            average_decay=self.average_decay,
+            n_sdn_samples=self.n_sdn_samples,
+            action_noise=self.action_noise,
+            buffer_size=self.buffer_size,
+        )
         if not isinstance(self.action_space, (spaces.Discrete, spaces.Box)):
             raise ValueError(f"ACER supports Discrete and Box action spaces, got {self.action_space}")
         if self.buffer_size // self.n_envs < self.n_steps:
@@ -237,7 +262,8 @@ class ACER(OffPolicyAlgorithm):
         self.policy = self.policy_class(  # type: ignore[assignment]
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         ).to(self.device)
-        self._convert_train_freq()
+        # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds
+        self.train_freq = TrainFreq(self.n_steps, TrainFrequencyUnit.STEP)
         self._last_behaviour_stats: np.ndarray | None = None
 
     # ------------------------------------------------------------------ acting and storing
@@ -451,13 +477,14 @@ class ACER(OffPolicyAlgorithm):
         behaviour_log_probs = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
         log_probs = F.log_softmax(phi, dim=-1)
         q_taken = q_values.gather(1, taken).squeeze(1)
+        log_ratio = log_importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
         ratio = importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
         next_values = self._next_values(values_all[:n_rows].view(n_steps, n_seg), values_all[n_rows:], batch)
         q_ret = retrace_targets(
             batch.rewards,
             next_values,
             q_taken.detach().view(n_steps, n_seg),
-            retrace_traces(ratio).view(n_steps, n_seg),
+            retrace_traces(log_ratio).view(n_steps, n_seg),  # min(1, rho), from the unclamped log-ratio
             self._ends(batch),
             self.gamma,
         ).flatten()
@@ -490,7 +517,9 @@ class ACER(OffPolicyAlgorithm):
         next_values = self._next_values(values.detach().view(n_steps, n_seg), extra_values, batch)
         ends = self._ends(batch)
         q_taken_tb = q_taken.detach().view(n_steps, n_seg)
-        traces = retrace_traces(ratio, policy.action_dim).view(n_steps, n_seg)
+        # min(1, rho^(1/d)) from the unclamped log-ratio: a clamped one would put a floor exp(-20/d) under the traces
+        log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)
+        traces = retrace_traces(log_ratio, policy.action_dim).view(n_steps, n_seg)
         q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, self.gamma).flatten()
         q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, self.gamma).flatten()
         surrogate = continuous_policy_surrogate(
@@ -504,12 +533,33 @@ class ACER(OffPolicyAlgorithm):
             self.truncation_clip,
         )
         surrogate_grad = th.autograd.grad((surrogate.truncated + surrogate.correction).sum(), phi)[0]  # (T * B, p)
-        # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V
+        # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V (the clamped rho is exact to exp(-20) here)
         value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()
         critic_loss = 0.5 * (F.mse_loss(q_taken, q_ret) + F.mse_loss(values, value_target))
         return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
 
     # ------------------------------------------------------------------ saving
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """
+        Load a replay buffer saved with ``save_replay_buffer``, checked against this model.
+
+        :param path: path of the pickled replay buffer
+        :param truncate_last_traj: close the open episode of every env (its newest step becomes a truncation,
+            bootstrapped from the observation that followed it), as SB3 does for ``HerReplayBuffer``: the
+            env this model steps next is not where the saved episodes stopped, so the next stored step must not
+            be taken for their successor. ``False`` only when the env goes on exactly from the saved episodes.
+        :raises ValueError: if the file cannot be read or holds a buffer that does not fit this model
+        """
+        try:
+            buffer = load_from_pkl(path, self.verbose)
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, TypeError, ValueError) as error:
+            raise ValueError(f"Cannot read a replay buffer from {path!r}: {type(error).__name__}: {error}") from error
+        buffer = check_replay_buffer(buffer, self.observation_space, self.action_space, self.n_envs, source=repr(path))
+        buffer.device = self.device
+        self.replay_buffer = buffer
+        if truncate_last_traj:
+            buffer.close_episodes()
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_behaviour_stats"]
@@ -528,6 +578,7 @@ def _check_arguments(
     average_decay: float,
     n_sdn_samples: int,
     action_noise: ActionNoise | None,
+    buffer_size: int,
 ) -> None:
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
@@ -538,6 +589,10 @@ def _check_arguments(
         ),
         (np.isfinite(replay_ratio) and replay_ratio >= 0, f"replay_ratio must be >= 0, got {replay_ratio!r}"),
         (replay_start >= 0, f"replay_start must be >= 0, got {replay_start!r}"),
+        (
+            isinstance(buffer_size, (int, np.integer)) and buffer_size >= 1,
+            f"buffer_size must be an integer >= 1, got {buffer_size!r}",
+        ),
         (np.isfinite(truncation_clip) and truncation_clip >= 0, f"truncation_clip (c) must be >= 0, got {truncation_clip!r}"),
         (
             np.isfinite(trust_region_delta) and trust_region_delta > 0,

@@ -331,6 +331,51 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         return th.as_tensor(array, device=self.device)
 
 
+def check_replay_buffer(
+    buffer: object, observation_space: spaces.Space, action_space: spaces.Space, n_envs: int, source: str
+) -> TrajectoryReplayBuffer:
+    """
+    Check that a loaded replay buffer fits a model and is whole, before anything samples from it.
+
+    :param buffer: the unpickled object
+    :param observation_space: the model's observation space
+    :param action_space: the model's action space
+    :param n_envs: the model's number of envs
+    :param source: where the buffer came from (a file name), for the error message
+    :return: the buffer
+    :raises ValueError: naming ``source`` and the mismatch
+    """
+    if not isinstance(buffer, TrajectoryReplayBuffer):
+        raise ValueError(f"{source} holds a {type(buffer).__name__}, not an ACER TrajectoryReplayBuffer")
+    mismatches = [
+        f"{name} {saved} (model: {expected})"
+        for name, saved, expected in (
+            ("observation space", buffer.observation_space, observation_space),
+            ("action space", buffer.action_space, action_space),
+            ("n_envs", buffer.n_envs, n_envs),
+        )
+        if saved != expected
+    ]
+    if mismatches:
+        raise ValueError(f"The replay buffer in {source} does not fit this model: it has {'; '.join(mismatches)}")
+    steps = (buffer.buffer_size, buffer.n_envs)
+    arrays = {
+        "actions": buffer.actions,
+        "rewards": buffer.rewards,
+        "terminated": buffer.terminated,
+        "truncated": buffer.truncated,
+        "behaviour_stats": buffer.behaviour_stats,
+    }
+    damaged = [f"{name} {np.shape(array)}" for name, array in arrays.items() if np.shape(array)[:2] != steps]
+    if not 0 <= buffer.pos < buffer.buffer_size:
+        damaged.append(f"pos {buffer.pos}")
+    if damaged:
+        raise ValueError(
+            f"The replay buffer in {source} is damaged: expected {steps} (buffer_size, n_envs) steps, got {', '.join(damaged)}"
+        )
+    return buffer
+
+
 class DictTrajectoryReplayBuffer(TrajectoryReplayBuffer):
     """
     :class:`TrajectoryReplayBuffer` for ``spaces.Dict`` observations: every key is stored in an

@@ -19,6 +19,7 @@ depends on; it lives inside the policy, so ``state_dict()``, save/load and ``.to
 """
 
 import copy
+import warnings
 from functools import partial
 from typing import Any
 
@@ -50,6 +51,10 @@ class AveragePolicy(nn.Module):
     """
     Running average of the policy head's parameters (theta_a in the paper), no gradient.
 
+    It is always in evaluation mode, whatever mode the policy is put in: dropout is off and batch norm uses
+    its running statistics, which are averaged like the parameters (floating-point buffers only; integer
+    buffers such as ``num_batches_tracked`` are not), so the KL target of the trust region is deterministic.
+
     :param features_extractor: the online features extractor (copied)
     :param policy_net: the online policy MLP (copied)
     :param action_net: the online output layer (copied)
@@ -69,6 +74,16 @@ class AveragePolicy(nn.Module):
         self.action_net = copy.deepcopy(action_net)
         self.log_std = None if log_std is None else nn.Parameter(log_std.detach().clone())
         self.requires_grad_(False)
+        self.train(False)
+
+    def train(self, mode: bool = True) -> "AveragePolicy":
+        """
+        Stay in evaluation mode (``nn.Module.train`` of the policy reaches this module too).
+
+        :param mode: ignored
+        :return: this module
+        """
+        return super().train(False)
 
 
 class ACERPolicy(BasePolicy):
@@ -130,8 +145,17 @@ class ACERPolicy(BasePolicy):
             squash_output=isinstance(action_space, spaces.Box),
             normalize_images=normalize_images,
         )
+        if isinstance(net_arch, list) and len(net_arch) > 0 and isinstance(net_arch[0], dict):
+            # SB3 < 1.8's list-of-dict form, accepted like SB3's A2C/PPO do
+            warnings.warn(
+                f"net_arch={net_arch!r}: pass a dict (net_arch=dict(pi=..., vf=...)) instead of a list holding one; "
+                f"using net_arch[0]",
+                DeprecationWarning,
+            )
+            net_arch = net_arch[0]
         if net_arch is None:
             net_arch = [] if features_extractor_class == NatureCNN else dict(pi=[64, 64], vf=[64, 64])
+        _check_net_arch(net_arch)
         self.net_arch = net_arch
         self.activation_fn = activation_fn
         self.ortho_init = ortho_init
@@ -169,7 +193,7 @@ class ACERPolicy(BasePolicy):
         self.average_policy = AveragePolicy(
             self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std
         )
-        # built once: ``.to(device)`` and ``load_state_dict`` update these parameters in place
+        # built once: ``load_state_dict`` updates these tensors in place, ``_apply`` (``.to(device)``) rebuilds the list
         self._average_pairs = self._policy_head_parameters()
         trainable = [param for param in self.parameters() if param.requires_grad]
         self.optimizer = self.optimizer_class(trainable, lr=lr_schedule(1), **self._optimizer_options())  # type: ignore[call-arg]
@@ -187,6 +211,12 @@ class ACERPolicy(BasePolicy):
         ):
             return {"fused": True, **self.optimizer_kwargs}
         return self.optimizer_kwargs
+
+    def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> "ACERPolicy":
+        # ``.to(device)`` keeps the parameters but replaces the buffers: rebuild the averaged pairs
+        result = super()._apply(fn, *args, **kwargs)
+        self._average_pairs = self._policy_head_parameters()
+        return result
 
     @property
     def device(self) -> th.device:
@@ -476,22 +506,40 @@ class ACERPolicy(BasePolicy):
             th._foreach_lerp_(average, online, 1.0 - decay)
 
     def _policy_head_parameters(self) -> tuple[list[th.Tensor], list[th.Tensor]]:
-        """The average network's parameters and, in the same order, the online ones they average."""
-        online: list[th.Tensor] = [
-            *self.features_extractor.parameters(),
-            *self.mlp_extractor.policy_net.parameters(),
-            *self.action_net.parameters(),
-            *([] if self.log_std is None else [self.log_std]),
-        ]
+        """
+        The average network's parameters and floating-point buffers (batch-norm statistics) and, in the same
+        order, the online ones they average.
+        """
+
+        def tensors(modules: list[nn.Module], log_std: th.Tensor | None) -> list[th.Tensor]:
+            params = [param for module in modules for param in module.parameters()]
+            buffers = [buffer for module in modules for buffer in module.buffers() if buffer.is_floating_point()]
+            return [*params, *([] if log_std is None else [log_std]), *buffers]
+
         avg = self.average_policy
+        online = tensors([self.features_extractor, self.mlp_extractor.policy_net, self.action_net], self.log_std)
         # same order as ``online`` (``parameters()`` would list avg.log_std, a direct parameter, first)
-        average: list[th.Tensor] = [
-            *avg.features_extractor.parameters(),
-            *avg.policy_net.parameters(),
-            *avg.action_net.parameters(),
-            *([] if avg.log_std is None else [avg.log_std]),
-        ]
+        average = tensors([avg.features_extractor, avg.policy_net, avg.action_net], avg.log_std)
         return average, online
+
+
+def _check_net_arch(net_arch: Any) -> None:
+    """Raise ``ValueError`` unless ``net_arch`` is a list of layer sizes or ``dict(pi=[...], vf=[...])``."""
+
+    def is_sizes(value: Any) -> bool:
+        return isinstance(value, (list, tuple)) and all(
+            isinstance(size, (int, np.integer)) and not isinstance(size, bool) and size > 0 for size in value
+        )
+
+    if isinstance(net_arch, dict):
+        ok = set(net_arch) <= {"pi", "vf"} and all(is_sizes(value) for value in net_arch.values())
+    else:
+        ok = is_sizes(net_arch)
+    if not ok:
+        raise ValueError(
+            f"net_arch must be a list of layer sizes (shared by pi and vf), e.g. [64, 64], or dict(pi=[64, 64], vf=[64, 64]), "
+            f"got {net_arch!r}"
+        )
 
 
 def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:

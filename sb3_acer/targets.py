@@ -6,10 +6,11 @@ Notation (Wang et al., 2017, arXiv:1611.01224), all tensors time-major ``(T, B)`
 ================================  ==========================  ===========================
 paper                             code                        where
 ================================  ==========================  ===========================
-rho_t = pi(a_t|x_t)/mu(a_t|x_t)   ``importance_ratio``        eq. 3, computed in log space
+log rho_t                         ``log_importance_ratio``    eq. 3, unclamped
+rho_t = pi(a_t|x_t)/mu(a_t|x_t)   ``importance_ratio``        eq. 3, log-ratio clamped
 rho_bar_t = min(c, rho_t)         ``min(c, rho)``             eq. 7-9 (truncated weight)
-c_t (trace) = min(1, rho_t)       ``traces``                  eq. 5, discrete
-c_t = min(1, rho_t ** (1/d))      ``traces``                  Algorithm 3, continuous
+c_t (trace) = min(1, rho_t)       ``retrace_traces``          eq. 5, discrete (d = 1)
+c_t = min(1, rho_t ** (1/d))      ``retrace_traces``          Algorithm 3, continuous
 Q^ret(x_t, a_t)                   ``retrace_targets``         eq. 5
 Q^opc(x_t, a_t)                   ``retrace_targets``, unit   eq. 21 (traces all ones)
                                   traces
@@ -25,33 +26,49 @@ import torch as th
 LOG_RATIO_CLAMP = 20.0
 
 
+def log_importance_ratio(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.Tensor:
+    """
+    Log importance ratio ``log pi(a|x) - log mu(a|x)``, unclamped and without gradient.
+
+    :param log_prob: ``log pi(a|x)`` (any shape)
+    :param behaviour_log_prob: ``log mu(a|x)`` (same shape)
+    :return: ``log rho``, same shape
+    """
+    return (log_prob - behaviour_log_prob).detach()
+
+
 def importance_ratio(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.Tensor:
     """
     Importance ratio ``pi(a|x) / mu(a|x)`` computed in log space.
 
     The log-ratio is clamped to ``[-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP]`` before the exponential,
     never the probabilities: a near-deterministic policy gives a large but finite ratio, not NaN.
+    The clamp is harmless where the ratio is only used through ``min(c, rho)`` or ``[1 - c / rho]_+``
+    (``c`` is far inside ``[exp(-20), exp(20)]``: above the clamp both are ``c`` and ``1 - c / rho``
+    to within ``c * exp(-20)``, below it both are 0 to within ``exp(-20)``) or ``min(1, rho)``.
+    It is *not* harmless under a root: ``rho ** (1/d)`` of a clamped ratio is at least ``exp(-20/d)``,
+    so :func:`retrace_traces` takes the unclamped :func:`log_importance_ratio`.
 
     :param log_prob: ``log pi(a|x)`` (any shape)
     :param behaviour_log_prob: ``log mu(a|x)`` (same shape)
     :return: the ratio ``rho``, same shape, no gradient
     """
-    log_ratio = (log_prob - behaviour_log_prob).detach()
-    return th.exp(log_ratio.clamp(-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP))
+    return th.exp(log_importance_ratio(log_prob, behaviour_log_prob).clamp(-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP))
 
 
-def retrace_traces(ratio: th.Tensor, action_dim: int = 1) -> th.Tensor:
+def retrace_traces(log_ratio: th.Tensor, action_dim: int = 1) -> th.Tensor:
     """
     Retrace trace coefficients: ``min(1, rho)`` (discrete, eq. 5) or ``min(1, rho ** (1/d))``
-    (continuous, Algorithm 3, with ``d`` the number of action dimensions).
+    (continuous, Algorithm 3, with ``d`` the number of action dimensions), computed as
+    ``exp(min(0, log rho / d))`` from the *unclamped* log-ratio: no floor however small rho is.
 
-    :param ratio: importance ratios ``rho`` (any shape)
+    :param log_ratio: ``log rho`` (any shape), unclamped (:func:`log_importance_ratio`)
     :param action_dim: ``d``; 1 for discrete actions
     :return: the traces, same shape
     """
     if action_dim < 1:
         raise ValueError(f"action_dim must be >= 1, got {action_dim}")
-    return th.clamp(ratio ** (1.0 / action_dim), max=1.0)
+    return th.exp(th.clamp(log_ratio / action_dim, max=0.0))
 
 
 def retrace_targets(

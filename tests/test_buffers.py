@@ -465,7 +465,7 @@ def test_save_load_replay_buffer_round_trip(tmp_path: Any, dict_obs: bool) -> No
     assert buffer.full and len(buffer.terminal_observations) > 0
     model.save_replay_buffer(tmp_path / "buffer.pkl")
     other = ACER(env=env, n_steps=4, buffer_size=2 * 13, seed=1, **kwargs)
-    other.load_replay_buffer(tmp_path / "buffer.pkl")
+    other.load_replay_buffer(tmp_path / "buffer.pkl", truncate_last_traj=False)  # exactly as saved
     loaded = other.replay_buffer
     assert type(loaded) is type(buffer)
     assert set(vars(loaded)) == set(vars(buffer))

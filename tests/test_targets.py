@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_acer.targets import importance_ratio, retrace_targets, retrace_traces
+from sb3_acer.targets import LOG_RATIO_CLAMP, importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
 
 
 def _random_inputs(n_steps: int, n_seg: int, seed: int) -> dict[str, np.ndarray]:
@@ -140,10 +140,28 @@ def test_retrace_shape_mismatch_raises(shapes: dict[str, tuple[int, ...]]) -> No
 def test_retrace_traces_min_one_root(action_dim: int) -> None:
     """Reference: numpy min(1, rho ** (1/d)) on ratios spanning 0 .. 1e8, including exactly 1."""
     rho = np.array([0.0, 1e-8, 0.01, 0.3, 0.999, 1.0, 1.001, 2.0, 17.0, 1e8])
-    got = retrace_traces(th.as_tensor(rho, dtype=th.float64), action_dim).numpy()
+    with np.errstate(divide="ignore"):
+        log_rho = np.log(rho)
+    got = retrace_traces(th.as_tensor(log_rho, dtype=th.float64), action_dim).numpy()
     np.testing.assert_allclose(got, np.minimum(1.0, rho ** (1.0 / action_dim)), rtol=1e-12, atol=0)
     if action_dim > 1:  # the root makes traces of small ratios strictly larger than min(1, rho)
         assert got[2] > 0.01
+
+
+@pytest.mark.parametrize("action_dim", [1, 6, 17])
+def test_retrace_traces_have_no_floor_far_below_the_clamp(action_dim: int) -> None:
+    """
+    Reference: exp(log_rho / d) for log-ratios far below -LOG_RATIO_CLAMP, as the traces of replayed MuJoCo
+    segments are: d = 6, log rho = -40 gives exp(-40/6) = 0.0013 (a clamped ratio would give exp(-20/6) = 0.036).
+    """
+    log_rho = np.array([-21.0, -40.0, -100.0, -400.0])
+    got = retrace_traces(th.as_tensor(log_rho, dtype=th.float64), action_dim).numpy()
+    np.testing.assert_allclose(got, np.exp(log_rho / action_dim), rtol=1e-12, atol=0)
+    assert (got < np.exp(-LOG_RATIO_CLAMP / action_dim)).all()
+    # what ACER feeds it: the unclamped log_importance_ratio of log-probabilities 40 nats apart
+    log_pi, log_mu = th.tensor([-45.0], dtype=th.float64), th.tensor([-5.0], dtype=th.float64)
+    trace = retrace_traces(log_importance_ratio(log_pi, log_mu), action_dim)
+    np.testing.assert_allclose(trace.numpy(), np.exp(-40.0 / action_dim), rtol=1e-12)
 
 
 @pytest.mark.parametrize("action_dim", [0, -1])
