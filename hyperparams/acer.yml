@@ -1,15 +1,18 @@
-# ACER hyperparameters in RL Baselines3 Zoo format (read by scripts/train.py).
+# ACER hyperparameters in RL Baselines3 Zoo format (read by scripts/train.py and scripts/benchmark.py).
 #
-# Nothing here is tuned yet: an entry is to be marked as tuned, with the score measured and its
-# budget, only once it was measured. Keys not given take the ACER defaults: learning_rate 7e-4,
-# n_steps 20, buffer_size 20000 (transitions over all envs), batch_size 16 (segments of n_steps
-# steps), replay_ratio 4, replay_start 1000 (env steps), gamma 0.99, ent_coef 0.01, q_coef 0.5,
-# max_grad_norm 10, truncation_clip (c) 10, trust_region True, trust_region_delta 1,
-# average_decay (alpha) 0.99, n_sdn_samples 5.
+# The comment above each entry says how it was chosen: entries marked as tuned were picked by a
+# measured comparison, and their comment gives the score, the seeds and the budget; the others
+# are untuned starting points, with whatever was measured for them. Scores against SB3 peers and
+# how the entries were chosen: docs/benchmarks/README.md; every argument: docs/modules/acer.md.
 #
-# Updates per env step = (1 + replay_ratio) / (n_envs * n_steps): the quick trials on CartPole and
-# Pendulum (DESIGN.md) found that this ratio, and a replay buffer much smaller than the run,
-# decide most of the result.
+# Keys not given take the ACER defaults: learning_rate 7e-4, n_steps 20, buffer_size 20000
+# (transitions over all envs), batch_size 16 (segments of n_steps steps), replay_ratio 4,
+# replay_start 1000 (env steps), gamma 0.99, ent_coef 0.01, q_coef 0.5, max_grad_norm 10,
+# truncation_clip (c) 10, trust_region True, trust_region_delta 1, average_decay (alpha) 0.99,
+# n_sdn_samples 5.
+#
+# Updates per env step = (1 + replay_ratio) / (n_envs * n_steps): in quick trials on CartPole and
+# Pendulum this ratio, and a replay buffer much smaller than the run, decided most of the result.
 
 # ---------------------------------------------------------------- discrete actions
 
