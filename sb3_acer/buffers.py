@@ -213,6 +213,17 @@ class TrajectoryReplayBuffer(ReplayBuffer):
             self.full = True
             self.pos = 0
 
+    def extend(self, *args: Any, **kwargs: Any) -> None:
+        """
+        Not supported: SB3's ``extend`` adds rows without the behaviour policy mu; call :meth:`add` step by step
+        with ``behaviour_stats``.
+
+        :raises NotImplementedError: always
+        """
+        raise NotImplementedError(
+            "TrajectoryReplayBuffer.extend is not supported: add steps one by one with add(..., behaviour_stats=mu)"
+        )
+
     def close_episodes(self) -> None:
         """
         Mark the open episode of every env as truncated at its newest step (bootstrapped from the

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
 from torch.distributions import Categorical, Normal, kl_divergence
 
 from sb3_acer.policies import ACERPolicy
@@ -69,3 +71,64 @@ def test_stochastic_dueling_network_expectation(n_samples: int) -> None:
     assert abs(q_tilde[0].mean() - expected) < 5 * spread + 1e-4
     # the sample mean really varies with the draws (n = 1 and 5), so the comparison is not trivially exact
     assert q_tilde[0].std() > 0
+
+
+def test_list_of_dict_net_arch_is_accepted_with_a_warning() -> None:
+    """SB3 < 1.8's ``net_arch=[dict(pi=..., vf=...)]`` builds ``net_arch[0]``, with a deprecation warning, as A2C/PPO do."""
+    obs_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    with pytest.warns(DeprecationWarning, match="net_arch"):
+        policy = ACERPolicy(obs_space, spaces.Discrete(2), lambda _: 1e-3, net_arch=[dict(pi=[4], vf=[8])])
+    assert policy.net_arch == dict(pi=[4], vf=[8])
+    assert policy.mlp_extractor.latent_dim_pi == 4 and policy.mlp_extractor.latent_dim_vf == 8
+
+
+@pytest.mark.parametrize("net_arch", [[dict(pi=[4], vf="x")], [4, "8"], dict(pi=[4], qf=[8]), dict(pi=4), [0], [True]])
+def test_bad_net_arch_raises_naming_it(net_arch: object) -> None:
+    obs_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    with pytest.raises(ValueError, match="net_arch") as info:
+        ACERPolicy(obs_space, spaces.Discrete(2), lambda _: 1e-3, net_arch=net_arch)  # type: ignore[arg-type]
+    # the value itself (a list holding a dict is unwrapped first, as above)
+    shown = net_arch[0] if isinstance(net_arch, list) and isinstance(net_arch[0], dict) else net_arch
+    assert repr(shown) in str(info.value)
+
+
+class DropoutBatchNormExtractor(BaseFeaturesExtractor):
+    """Features with dropout and batch norm, to see what the average network does with them."""
+
+    def __init__(self, observation_space: spaces.Box) -> None:
+        super().__init__(observation_space, features_dim=8)
+        self.net = nn.Sequential(nn.Linear(3, 8), nn.BatchNorm1d(8), nn.Dropout(0.5))
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return self.net(observations)
+
+
+def test_average_network_runs_in_eval_mode_and_averages_batch_norm_statistics() -> None:
+    """
+    In training mode the online extractor drops units at random; the average network's statistics stay deterministic
+    (dropout off), its batch-norm running statistics are not moved by its own forward passes, and the average update
+    moves them towards the online ones, like the parameters.
+    """
+    th.manual_seed(0)
+    obs_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    policy = ACERPolicy(
+        obs_space, spaces.Discrete(3), lambda _: 1e-3, net_arch=[8], features_extractor_class=DropoutBatchNormExtractor
+    )
+    policy.set_training_mode(True)
+    assert policy.features_extractor.training and not policy.average_policy.training
+    assert not any(module.training for module in policy.average_policy.modules())
+    obs = th.randn(32, 3)
+    first, _ = policy.statistics(obs)
+    second, _ = policy.statistics(obs)
+    assert not th.allclose(first, second)  # the online extractor does drop out
+    average_bn = policy.average_policy.features_extractor.net[1]
+    before = average_bn.running_mean.clone()
+    averages = [policy.average_statistics(obs) for _ in range(3)]
+    assert all(th.equal(averages[0], other) for other in averages[1:])
+    assert th.equal(average_bn.running_mean, before)  # its own forward passes do not update it
+    policy.train()  # nn.Module.train() reaches the average network too: it stays in eval mode
+    assert not policy.average_policy.training
+    online_bn = policy.features_extractor.net[1]
+    assert not th.allclose(online_bn.running_mean, before)  # the online passes above moved the online statistics
+    policy.update_average(0.25)
+    th.testing.assert_close(average_bn.running_mean, 0.25 * before + 0.75 * online_bn.running_mean)
