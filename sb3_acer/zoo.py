@@ -19,22 +19,39 @@ Tuning (``-optimize``) samples ``n_envs`` too: rl-zoo3's sampler interface recei
 but cannot change it, so ``register_acer`` makes ``rl_zoo3.train`` use a subclass of its
 ``ExperimentManager`` (changed for ``--algo acer`` only) that draws ``n_envs`` for each trial
 before the zoo creates the trial's envs.
+
+That manager also makes the zoo safe to run as many workers at once and to kill and resume (see
+``docs/reliability.md``): before tuning with ``--storage``, :func:`prepare_study` creates the
+storage and the study once (workers that start together no longer race to create the schema);
+``--save-freq`` checkpoints of ACER are written atomically, with the replay buffer (with
+``--save-replay-buffer``) and the ``VecNormalize`` statistics (:class:`AtomicCheckpointCallback`);
+and ``-i`` given such a checkpoint loads its replay buffer and statistics and continues its
+``num_timesteps``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import random
+import re
 import sys
 import threading
+import time
 import types
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal, cast
+
+from stable_baselines3.common.callbacks import CheckpointCallback
 
 if TYPE_CHECKING:  # pragma: no cover
     import optuna
     from rl_zoo3.exp_manager import ExperimentManager
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecEnv
 
 #: Name of the algorithm in the zoo (``--algo acer``, ``hyperparams/acer.yml``, ``logs/acer/``)
 ALGO_NAME = "acer"
@@ -63,6 +80,18 @@ DEFAULT_CONFIG_FILE = Path(__file__).resolve().parent.parent / "hyperparams" / f
 _trial_context = threading.local()
 
 _manager_class: type[ExperimentManager] | None = None
+
+#: Attempts at creating or opening a study storage (the last error is raised after them)
+STORAGE_ATTEMPTS = 10
+
+#: Seconds a worker waits for the lock on a sqlite storage that another worker is creating
+STORAGE_LOCK_TIMEOUT = 600.0
+
+# Key of the PostgreSQL advisory lock held while a worker creates the storage (any fixed 64-bit number)
+_POSTGRESQL_LOCK_KEY = 0x5B3ACE4
+
+# A checkpoint of SB3's CheckpointCallback: <prefix>_<num_timesteps>_steps.zip
+_CHECKPOINT_NAME = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
 
 
 # ---------------------------------------------------------------------------------- sampling
@@ -161,7 +190,384 @@ def convert_acer_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     return hyperparams
 
 
+# ---------------------------------------------------------------------------------- tuning storage
+
+
+def _sqlite_database(storage: str) -> Path | None:
+    """The database file of a sqlite URL (None for other URLs, in-memory databases and journal files)."""
+    if storage.endswith(".log") or not storage.startswith("sqlite"):
+        return None
+    from sqlalchemy.engine import make_url
+
+    database = make_url(storage).database
+    if not database or database == ":memory:" or database.startswith("file:"):
+        return None
+    return Path(database)
+
+
+def _is_postgresql(storage: str) -> bool:
+    return storage.startswith(("postgresql", "postgres:"))
+
+
+@contextlib.contextmanager
+def _storage_creation_lock(storage: str, timeout: float) -> Iterator[None]:
+    """
+    Hold the lock under which one worker at a time creates the storage.
+
+    sqlite: a file lock next to the database (``study.db.lock``); PostgreSQL: an advisory lock of
+    the server (released by the server if the worker dies); journal files: none (Optuna's journal
+    appends under its own lock, which also works on network filesystems, and has no schema).
+    """
+    database = _sqlite_database(storage)
+    if database is not None:
+        from filelock import FileLock
+
+        database.parent.mkdir(parents=True, exist_ok=True)
+        with FileLock(f"{database}.lock", timeout=timeout):
+            yield
+    elif _is_postgresql(storage):
+        import sqlalchemy
+
+        engine = sqlalchemy.create_engine(storage, poolclass=sqlalchemy.pool.NullPool)
+        try:
+            with engine.connect() as connection:
+                connection.execute(sqlalchemy.text(f"SELECT pg_advisory_lock({_POSTGRESQL_LOCK_KEY})"))
+                try:
+                    yield
+                finally:
+                    connection.execute(sqlalchemy.text(f"SELECT pg_advisory_unlock({_POSTGRESQL_LOCK_KEY})"))
+        finally:
+            engine.dispose()
+    else:
+        yield
+
+
+def _open_storage(storage: str) -> Any:
+    """The Optuna storage of a zoo ``--storage`` value, as rl-zoo3 opens it (``*.log``: a journal file)."""
+    import optuna
+
+    if storage.endswith(".log"):
+        from optuna.storages.journal import JournalFileBackend
+
+        Path(storage).parent.mkdir(parents=True, exist_ok=True)
+        return optuna.storages.JournalStorage(JournalFileBackend(storage))
+    return optuna.storages.RDBStorage(storage)
+
+
+def _transient_storage_errors() -> tuple[type[BaseException], ...]:
+    """Errors of a storage that another worker is creating at the same time (worth another attempt)."""
+    import optuna
+
+    errors: tuple[type[BaseException], ...] = (optuna.exceptions.StorageInternalError,)
+    try:
+        from sqlalchemy.exc import DBAPIError
+    except ImportError:  # pragma: no cover (optuna needs sqlalchemy)
+        return errors
+    return (*errors, DBAPIError)
+
+
+def prepare_study(
+    storage: str,
+    study_name: str | None,
+    direction: Literal["minimize", "maximize"] = "maximize",
+    attempts: int = STORAGE_ATTEMPTS,
+    lock_timeout: float = STORAGE_LOCK_TIMEOUT,
+) -> None:
+    """
+    Create (or open) a tuning storage and its study, safely when many workers start at once.
+
+    Workers started together on a fresh storage race to create its schema; Optuna then fails in
+    some of them (sqlite: ``table alembic_version already exists``, ``UNIQUE constraint failed:
+    alembic_version.version_num``). Here one worker at a time creates the storage and the study
+    (see :func:`_storage_creation_lock`), and a creation that fails with a database error is tried
+    again (up to ``attempts`` times, with random waits of up to a few seconds), so that the zoo
+    then only opens them. ``--storage`` values are those of rl-zoo3: a SQLAlchemy URL (sqlite,
+    PostgreSQL, MySQL) or a journal file (a path ending in ``.log``).
+
+    :param storage: the zoo's ``--storage``
+    :param study_name: the zoo's ``--study-name`` (None: only the storage is created, the zoo
+        then creates a study of its own)
+    :param direction: direction of the study (the zoo maximises the evaluation reward)
+    :param attempts: number of attempts before the last error is raised
+    :param lock_timeout: seconds to wait for the lock of a sqlite storage
+    """
+    import optuna
+
+    transient = _transient_storage_errors()
+    for attempt in range(attempts):
+        try:
+            with _storage_creation_lock(storage, lock_timeout):
+                opened = _open_storage(storage)
+                if study_name is not None:
+                    optuna.create_study(storage=opened, study_name=study_name, direction=direction, load_if_exists=True)
+            return
+        except transient as error:
+            if attempt == attempts - 1:
+                raise
+            wait = min(0.2 * 2**attempt, 5.0) * random.uniform(0.5, 1.5)
+            first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            print(f"Creating the study storage failed ({first_line}); trying again in {wait:.1f} s", file=sys.stderr)
+            time.sleep(wait)
+
+
+# ---------------------------------------------------------------------------------- checkpoints
+
+
+def _write_atomically(path: str, write: Callable[[str], None]) -> None:
+    """
+    ``write(temporary path)``, then move the file to ``path``: a process killed meanwhile leaves no partial ``path``.
+
+    :param path: the file to write
+    :param write: writes the file at the path it is given
+    """
+    temporary = f"{path}.{os.getpid()}.tmp"
+    try:
+        write(temporary)
+        with open(temporary, "rb+") as file:
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+    with contextlib.suppress(OSError):  # the new name on disk too (not every filesystem can open a folder)
+        folder = os.open(os.path.dirname(path) or ".", os.O_RDONLY)
+        try:
+            os.fsync(folder)
+        finally:
+            os.close(folder)
+
+
+class AtomicCheckpointCallback(CheckpointCallback):
+    """
+    SB3's ``CheckpointCallback`` (same arguments, same file names), with each file written atomically, model last.
+
+    The replay buffer (``<prefix>_replay_buffer_<steps>_steps.pkl``) and ``VecNormalize``
+    statistics (``<prefix>_vecnormalize_<steps>_steps.pkl``) are written first and the model
+    (``<prefix>_<steps>_steps.zip``) last, each to a temporary file renamed when complete: a run
+    killed at any moment leaves whole files only, and a model file only once its checkpoint is
+    complete. The newest ``<prefix>_<steps>_steps.zip`` is therefore always a checkpoint to
+    resume from (:func:`checkpoint_files` names its other files).
+
+    :param save_freq: save every ``save_freq`` calls (env steps of the vectorized env)
+    :param save_path: folder of the checkpoints
+    :param name_prefix: common prefix of the file names
+    :param save_replay_buffer: save the replay buffer too
+    :param save_vecnormalize: save the ``VecNormalize`` statistics too (when the env has them)
+    :param verbose: 2 prints each file saved
+    """
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq != 0:
+            return True
+        model: Any = self.model
+        if self.save_replay_buffer and getattr(model, "replay_buffer", None) is not None:
+            replay_buffer_path = self._checkpoint_path("replay_buffer_", extension="pkl")
+            _write_atomically(replay_buffer_path, model.save_replay_buffer)
+            if self.verbose >= 2:
+                print(f"Saving model replay buffer checkpoint to {replay_buffer_path}")
+        vec_normalize = model.get_vec_normalize_env()
+        if self.save_vecnormalize and vec_normalize is not None:
+            vec_normalize_path = self._checkpoint_path("vecnormalize_", extension="pkl")
+            _write_atomically(vec_normalize_path, vec_normalize.save)
+            if self.verbose >= 2:
+                print(f"Saving model VecNormalize to {vec_normalize_path}")
+        model_path = self._checkpoint_path(extension="zip")
+        _write_atomically(model_path, model.save)
+        if self.verbose >= 2:
+            print(f"Saving model checkpoint to {model_path}")
+        return True
+
+
+def checkpoint_files(model_path: str | Path) -> tuple[Path, Path] | None:
+    """
+    The replay buffer and ``VecNormalize`` files of a checkpoint of ``CheckpointCallback``.
+
+    :param model_path: ``<prefix>_<steps>_steps.zip``
+    :return: ``(<prefix>_replay_buffer_<steps>_steps.pkl, <prefix>_vecnormalize_<steps>_steps.pkl)``
+        next to it (which may not exist), or None if the name is not that of a checkpoint
+    """
+    path = Path(model_path)
+    match = _CHECKPOINT_NAME.match(path.name)
+    if match is None:
+        return None
+    prefix, steps = match.group("prefix"), match.group("steps")
+    return (
+        path.with_name(f"{prefix}_replay_buffer_{steps}_steps.pkl"),
+        path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl"),
+    )
+
+
+def latest_checkpoint(folder: str | Path, name_prefix: str = "rl_model") -> Path | None:
+    """
+    The checkpoint of ``CheckpointCallback`` with the most steps in ``folder``.
+
+    :param folder: the callback's ``save_path`` (with the zoo: ``logs/acer/<env>_<run>/``)
+    :param name_prefix: the callback's ``name_prefix`` (``rl_model`` with the zoo)
+    :return: the path of its model (``<prefix>_<steps>_steps.zip``), None if there is none
+    """
+    found: list[tuple[int, Path]] = []
+    for path in Path(folder).glob(f"{name_prefix}_*_steps.zip"):
+        match = _CHECKPOINT_NAME.match(path.name)
+        if match is not None and match.group("prefix") == name_prefix:
+            found.append((int(match.group("steps")), path))
+    return max(found)[1] if found else None
+
+
+class _ContinuedTraining:
+    """
+    A model as rl-zoo3's ``ExperimentManager.learn`` sees it: its ``learn()`` keeps ``num_timesteps``.
+
+    (The model itself is left as it is: an attribute set on it would be saved with it.)
+
+    :param model: the loaded model
+    """
+
+    def __init__(self, model: BaseAlgorithm) -> None:
+        self._model = model
+
+    def learn(self, *args: Any, **kwargs: Any) -> BaseAlgorithm:
+        """``model.learn(*args, reset_num_timesteps=False, **kwargs)``."""
+        kwargs["reset_num_timesteps"] = False
+        return self._model.learn(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._model, name)
+
+
+def _continues_acer(manager: Any) -> bool:
+    """Whether the zoo's experiment manager continues the training of an ACER agent (``-i``)."""
+    return bool(manager.algo == ALGO_NAME and manager.continue_training)
+
+
+def _resumed_checkpoint(manager: Any) -> tuple[Path, Path] | None:
+    """The replay buffer and statistics files of ``-i`` when it is an ACER checkpoint (see :func:`checkpoint_files`)."""
+    return checkpoint_files(manager.trained_agent) if _continues_acer(manager) else None
+
+
+def _atomic_checkpoints(callbacks: list[Any], save_replay_buffer: bool) -> list[Any]:
+    """
+    ``callbacks`` with each ``CheckpointCallback`` of the zoo (``--save-freq``) made an :class:`AtomicCheckpointCallback`.
+
+    :param callbacks: the zoo's callbacks
+    :param save_replay_buffer: the zoo's ``--save-replay-buffer``: checkpoints hold the replay buffer too
+    :return: the callbacks; checkpoints also save the ``VecNormalize`` statistics
+    """
+    return [
+        (
+            AtomicCheckpointCallback(
+                save_freq=callback.save_freq,
+                save_path=callback.save_path,
+                name_prefix=callback.name_prefix,
+                save_replay_buffer=save_replay_buffer,
+                save_vecnormalize=True,
+                verbose=callback.verbose,
+            )
+            if type(callback) is CheckpointCallback
+            else callback
+        )
+        for callback in callbacks
+    ]
+
+
+def _load_vec_normalize(path: Path, env: VecEnv, eval_env: bool) -> VecEnv:
+    """
+    ``env`` wrapped in the ``VecNormalize`` statistics saved at ``path``, as rl-zoo3 loads ``vecnormalize.pkl``.
+
+    :param path: statistics of a checkpoint
+    :param env: the env to wrap
+    :param eval_env: an evaluation env: the statistics are frozen and rewards left as they are
+    :return: the wrapped env
+    """
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    print(f"Loading VecNormalize stats of the checkpoint: {path}")
+    normalized = VecNormalize.load(str(path), env)
+    if eval_env:
+        normalized.training = False
+        normalized.norm_reward = False
+    return normalized
+
+
+def _load_checkpoint(manager: Any, hyperparams: dict[str, Any], env: VecEnv, replay_buffer_path: Path) -> BaseAlgorithm:
+    """
+    Load the checkpoint of ``-i`` with the replay buffer saved with it, as rl-zoo3's ``_load_pretrained_agent`` does.
+
+    :param manager: the experiment manager
+    :param hyperparams: the hyperparameters (``policy`` and ``policy_kwargs`` are those of the checkpoint)
+    :param env: the training env
+    :param replay_buffer_path: the replay buffer of the checkpoint (absent: the replay buffer starts empty)
+    :return: the model
+    """
+    from rl_zoo3.utils import ALGOS
+
+    print(f"Loading pretrained agent: checkpoint {manager.trained_agent}")
+    overrides = {key: value for key, value in hyperparams.items() if key not in ("policy", "policy_kwargs")}
+    model: Any = ALGOS[manager.algo].load(
+        manager.trained_agent,
+        env=env,
+        seed=manager.seed,
+        tensorboard_log=manager.tensorboard_log,
+        verbose=manager.verbose,
+        device=manager.device,
+        **overrides,
+    )
+    if replay_buffer_path.is_file():
+        print(f"Loading replay buffer of the checkpoint: {replay_buffer_path}")
+        model.load_replay_buffer(replay_buffer_path, truncate_last_traj=manager.truncate_last_trajectory)
+    else:
+        print(f"No replay buffer was saved with the checkpoint ({replay_buffer_path.name}): it starts empty")
+    return model
+
+
 # ---------------------------------------------------------------------------------- registration
+
+
+if TYPE_CHECKING:  # pragma: no cover
+    _ManagerBase = ExperimentManager
+else:
+    _ManagerBase = object
+
+
+class _ReliableExperimentManager(_ManagerBase):
+    """
+    Parts of :func:`_acer_experiment_manager`'s class for many workers and for resuming (a mixin of rl-zoo3's manager).
+
+    Tuning with ``--storage`` (any algorithm) first creates the storage and study with :func:`prepare_study`.
+    For ACER: ``--save-freq`` writes :class:`AtomicCheckpointCallback` checkpoints; ``-i`` with a checkpoint
+    loads its replay buffer and ``VecNormalize`` statistics; and ``-i`` keeps ``num_timesteps``.
+    """
+
+    def hyperparameters_optimization(self) -> None:
+        if self.storage is not None:
+            prepare_study(self.storage, self.study_name)
+        super().hyperparameters_optimization()
+
+    # ------------------------------------------------------------ checkpoints and resuming
+
+    def create_callbacks(self) -> None:
+        super().create_callbacks()
+        if self.algo == ALGO_NAME:
+            self.callbacks = _atomic_checkpoints(self.callbacks, self.save_replay_buffer)
+
+    def _maybe_normalize(self, env: VecEnv, eval_env: bool) -> VecEnv:
+        checkpoint = _resumed_checkpoint(self)
+        if checkpoint is None or not checkpoint[1].is_file():
+            return super()._maybe_normalize(env, eval_env)
+        return _load_vec_normalize(checkpoint[1], env, eval_env)
+
+    def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
+        checkpoint = _resumed_checkpoint(self)
+        if checkpoint is None:
+            return super()._load_pretrained_agent(hyperparams, env)
+        # rl-zoo3's loader would take the folder's replay_buffer.pkl (saved at the end of a run), not the checkpoint's
+        return _load_checkpoint(self, hyperparams, env, checkpoint[0])
+
+    def learn(self, model: BaseAlgorithm) -> None:
+        if not _continues_acer(self):
+            super().learn(model)
+            return
+        # rl-zoo3 calls model.learn(n) (reset_num_timesteps=True): num_timesteps (schedules, logs, checkpoints) would restart
+        super().learn(cast("BaseAlgorithm", _ContinuedTraining(model)))
 
 
 def _acer_experiment_manager() -> type[ExperimentManager]:
@@ -173,6 +579,14 @@ def _acer_experiment_manager() -> type[ExperimentManager]:
     returns the value drawn for the trial running in the current thread (``--n-jobs`` runs trials
     in threads), and the YAML value otherwise.
 
+    For every algorithm, tuning with ``--storage`` first creates the storage and the study with
+    :func:`prepare_study`. For ACER, ``--save-freq`` checkpoints are written by
+    :class:`AtomicCheckpointCallback` (with the replay buffer when ``--save-replay-buffer`` is
+    given, and the ``VecNormalize`` statistics), ``-i <prefix>_<steps>_steps.zip`` loads the
+    replay buffer and statistics of that checkpoint (not the ``replay_buffer.pkl`` and
+    ``vecnormalize.pkl`` of the end of a run), and a continued training (``-i``) keeps
+    ``num_timesteps``: ``-n`` steps are added to those of the loaded agent.
+
     :return: the class (created once, on first use)
     """
     global _manager_class
@@ -181,7 +595,7 @@ def _acer_experiment_manager() -> type[ExperimentManager]:
 
     from rl_zoo3.exp_manager import ExperimentManager
 
-    class ACERExperimentManager(ExperimentManager):
+    class ACERExperimentManager(_ReliableExperimentManager, ExperimentManager):
         """rl-zoo3's ``ExperimentManager``; tuning ``--algo acer`` also draws ``n_envs``."""
 
         sample_n_envs: bool = True

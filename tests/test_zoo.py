@@ -1,6 +1,7 @@
 """RL Zoo integration: the real entry points (scripts/train.py, scripts/enjoy.py), the YAML, tuning."""
 
 import argparse
+import contextlib
 import importlib.util
 import os
 import pickle
@@ -10,6 +11,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -282,6 +284,8 @@ def test_continue_training_with_replay_buffer(trained: Path, tmp_path: Path) -> 
         buffer = pickle.load(file)
     # 2000 then 1000 steps of 8 envs: 375 steps per env, in a buffer of 4000 // 8 = 500
     assert buffer.pos == 375 and not buffer.full
+    # -i goes on counting from the loaded agent (rl-zoo3 alone would restart at 0)
+    assert ACER.load(logs / "acer" / "CartPole-v1_1" / "CartPole-v1.zip").num_timesteps == 3000
 
 
 # ---------------------------------------------------------------------------------- tuning
@@ -342,9 +346,13 @@ def _free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-@pytest.mark.slow
-def test_optimize_two_workers_postgresql(tmp_path: Path) -> None:
-    """A local PostgreSQL server (Debian's postgresql), two workers on one study through its URL."""
+@contextlib.contextmanager
+def local_postgresql() -> Iterator[str]:
+    """
+    A local PostgreSQL server (Debian's postgresql) for the length of the block; yields its SQLAlchemy URL.
+
+    Skips the test where the server binaries or a driver are missing.
+    """
     if shutil.which("initdb") is None or shutil.which("pg_ctl") is None:
         pytest.skip("PostgreSQL server binaries (initdb, pg_ctl) are not installed")
     driver = next((name for name in ("psycopg", "psycopg2") if importlib.util.find_spec(name) is not None), None)
@@ -366,20 +374,38 @@ def test_optimize_two_workers_postgresql(tmp_path: Path) -> None:
         subprocess.run([*prefix, "pg_ctl", "-D", str(data), *server, "start"], check=True, capture_output=True, timeout=60)
         try:
             url = f"postgresql+{driver}://postgres@127.0.0.1:{port}/postgres"
-            deadline = time.monotonic() + 30
-            while True:  # the server accepts connections shortly after pg_ctl returns
-                try:
-                    optuna.storages.RDBStorage(url)
-                    break
-                except Exception:
-                    if time.monotonic() > deadline:
-                        raise
-                    time.sleep(0.5)
-            _two_workers(tmp_path, url, url)
+            _wait_for_server(url)
+            yield url
         finally:
             subprocess.run([*prefix, "pg_ctl", "-D", str(data), "-m", "fast", "-w", "stop"], capture_output=True, timeout=60)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def _wait_for_server(url: str, timeout: float = 30) -> None:
+    """The server accepts connections shortly after pg_ctl returns: wait for it (without creating Optuna's tables)."""
+    import sqlalchemy
+
+    deadline = time.monotonic() + timeout
+    while True:
+        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool)
+        try:
+            with engine.connect() as connection:
+                connection.execute(sqlalchemy.text("SELECT 1"))
+            return
+        except sqlalchemy.exc.OperationalError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
+        finally:
+            engine.dispose()
+
+
+@pytest.mark.slow
+def test_optimize_two_workers_postgresql(tmp_path: Path) -> None:
+    """A local PostgreSQL server, two workers on one study through its URL."""
+    with local_postgresql() as url:
+        _two_workers(tmp_path, url, url)
 
 
 def _user_exists(name: str) -> bool:
