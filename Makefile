@@ -4,6 +4,9 @@ LINT_PATHS=sb3_acer/ tests/ scripts/
 pytest:
 	python -m pytest tests/ -n 2 --timeout 600 -q
 
+mutation:
+	python scripts/mutation_check.py
+
 pytest-slow:
 	python -m pytest tests/ -m slow -q
 
@@ -20,4 +23,4 @@ format:
 
 commit-checks: format type lint
 
-.PHONY: pytest pytest-slow type lint format commit-checks
+.PHONY: pytest pytest-slow mutation type lint format commit-checks

@@ -1,8 +1,10 @@
 """ACER: Sample Efficient Actor-Critic with Experience Replay (Wang et al., 2017, arXiv:1611.01224)."""
 
 import io
+import json
 import pathlib
 import pickle
+import zipfile
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -539,6 +541,40 @@ class ACER(OffPolicyAlgorithm):
         return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
 
     # ------------------------------------------------------------------ saving
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfACER],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfACER:
+        """
+        ``BaseAlgorithm.load``, with a ``ValueError`` naming the file when it is damaged (truncated, corrupted, not an
+        SB3 zip). Overrides in ``kwargs`` are checked like constructor arguments, and ``train_freq`` follows ``n_steps``.
+
+        :param path: path of the saved model (a zip file)
+        :param env: the env to run the loaded model on (checked against the saved spaces)
+        :param device: device of the loaded model
+        :param custom_objects: objects to use instead of the saved ones, as in SB3
+        :param print_system_info: print the saving and loading systems
+        :param force_reset: reset the env before the next ``learn()``
+        :param kwargs: attributes to override, e.g. ``n_steps``, ``replay_start``, ``buffer_size``
+        :return: the loaded model
+        """
+        try:
+            return super().load(  # type: ignore[return-value]
+                path, env, device, custom_objects, print_system_info=print_system_info, force_reset=force_reset, **kwargs
+            )
+        except (zipfile.BadZipFile, EOFError, pickle.UnpicklingError, json.JSONDecodeError, KeyError, RuntimeError) as error:
+            raise ValueError(
+                f"Cannot load an ACER model from {path!r}: the file is damaged or not a saved model "
+                f"({type(error).__name__}: {error})"
+            ) from error
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
         """

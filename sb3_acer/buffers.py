@@ -60,6 +60,29 @@ def _env_obs(obs: Obs, env_idx: int, template: Obs) -> Obs:
     return _map_obs(lambda o, tp: np.array(o[env_idx]).reshape(tp.shape[1:]), obs, template)
 
 
+def _check_finite(quantities: dict[str, Any], n_envs: int) -> None:
+    """
+    Raise ``ValueError`` naming the env and the quantity if a floating-point value of a step is NaN or infinite.
+
+    :param quantities: name -> per-env values ``(n_envs, ...)`` (dict observations: per key)
+    :param n_envs: number of envs
+    """
+    for name, value in quantities.items():
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        for key, array in items:
+            array = np.asarray(array)
+            if not np.issubdtype(array.dtype, np.floating):
+                continue
+            finite = np.isfinite(array.reshape(n_envs, -1)).all(axis=1)
+            if not finite.all():
+                env_idx = int(np.flatnonzero(~finite)[0])
+                what = name if key is None else f"{name}[{key!r}]"
+                raise ValueError(
+                    f"non-finite {what} from env {env_idx}: {array.reshape(n_envs, -1)[env_idx].tolist()}; "
+                    "the step was not stored (wrap the env in VecCheckNan to find where it comes from)"
+                )
+
+
 class TrajectoryReplayBuffer(ReplayBuffer):
     """
     Episodic trajectory replay buffer storing the behaviour policy mu with every step.
@@ -188,6 +211,8 @@ class TrajectoryReplayBuffer(ReplayBuffer):
                 "TrajectoryReplayBuffer.add needs behaviour_stats (the acting policy mu): pass it or record_behaviour() first"
             )
         behaviour_stats = np.asarray(behaviour_stats, dtype=np.float32).reshape(self.n_envs, self.behaviour_dim)
+        # checked before anything is written: a step with a NaN or inf leaves the buffer as it was
+        _check_finite({"observation": obs, "next observation": next_obs, "reward": reward, "mu": behaviour_stats}, self.n_envs)
         row = self.pos
         self._store_observations(row, obs)
         self.actions[row] = np.asarray(action).reshape(self.actions.shape[1:])

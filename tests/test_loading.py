@@ -1,12 +1,19 @@
-"""Loading models and replay buffers: overrides at load time, open episodes, files that do not fit or are damaged."""
+"""
+Loading models and replay buffers (overrides at load time, open episodes, files that do not fit or are damaged),
+and env data that is not finite.
+"""
 
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan
 
 from sb3_acer import ACER
 from sb3_acer.buffers import TrajectorySamples
@@ -136,3 +143,58 @@ def test_replay_buffer_extend_is_refused(tmp_path: Path) -> None:
     model, _ = _trained(tmp_path)
     with pytest.raises(NotImplementedError, match="behaviour_stats"):
         model.replay_buffer.extend(None, None, None, None, None, [{}])
+
+
+class NonFiniteEnv(gym.Env):
+    """Finite steps, then a NaN or inf in the observation or the reward at step ``at`` of env ``bad_env`` only."""
+
+    def __init__(self, env_idx: int, bad_env: int, at: int, what: str) -> None:
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.env_idx, self.bad_env, self.at, self.what, self.t = env_idx, bad_env, at, what, 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return np.zeros(2, dtype=np.float32), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        bad = self.env_idx == self.bad_env and self.t == self.at
+        obs = np.array([self.t, np.nan if bad and self.what == "observation" else 0.0], dtype=np.float32)
+        reward = np.inf if bad and self.what == "reward" else 1.0
+        return obs, reward, False, False, {}
+
+
+@pytest.mark.parametrize("what", ["observation", "reward"])
+@pytest.mark.parametrize("check_nan", [False, True])
+def test_non_finite_env_data_is_refused_where_it_enters(what: str, check_nan: bool) -> None:
+    """A NaN / inf from env 1 at step 13: a ValueError naming env 1 and the quantity, and nothing of that step stored."""
+    venv: Any = DummyVecEnv([lambda i=i: NonFiniteEnv(i, bad_env=1, at=13, what=what) for i in range(2)])
+    if check_nan:
+        venv = VecCheckNan(venv, raise_exception=False, warn_once=True)  # warns, then ACER refuses the step
+    model = ACER("MlpPolicy", venv, seed=0, **{**FAST, "replay_start": 1000})
+    with pytest.raises(ValueError, match=f"non-finite {'next observation' if what == 'observation' else what} from env 1"):
+        model.learn(100)
+    buffer = model.replay_buffer
+    assert buffer.size() == 12  # steps 1..12 stored, step 13 not
+    assert np.isfinite(buffer.rewards).all() and np.isfinite(buffer.next_observation).all()
+
+
+def test_load_damaged_model_zip_raises_naming_the_file(tmp_path: Path) -> None:
+    model = ACER("MlpPolicy", "CartPole-v1", seed=0, **FAST)
+    model.save(tmp_path / "model.zip")
+    data = (tmp_path / "model.zip").read_bytes()
+    (tmp_path / "cut.zip").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match=r"cut\.zip"):
+        ACER.load(tmp_path / "cut.zip")
+    # a byte flipped inside the stored policy weights: the zip's CRC check fails
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
+        info = archive.getinfo("policy.pth")
+        offset = info.header_offset + 30 + len(info.filename) + len(info.extra) + info.compress_size // 2
+    corrupted = bytearray(data)
+    corrupted[offset] ^= 0xFF
+    (tmp_path / "flipped.zip").write_bytes(bytes(corrupted))
+    with pytest.raises(ValueError, match=r"flipped\.zip"):
+        ACER.load(tmp_path / "flipped.zip")
+    loaded = ACER.load(tmp_path / "model.zip")  # the intact file still loads
+    assert loaded.n_steps == model.n_steps

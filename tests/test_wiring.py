@@ -499,3 +499,39 @@ def test_vec_normalize_on_policy_ratio(training: bool, monkeypatch: pytest.Monke
         assert 1e-6 < largest < 0.05, largest
     else:
         assert largest <= 1e-6, largest
+
+
+def test_continuous_traces_far_off_policy_have_no_floor(monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    Replayed rows with log rho far below -20 (a policy moved far from mu, as on MuJoCo) get the trace
+    exp(log rho / d) of their own log-ratio, recomputed here with torch.distributions, not exp(-20 / d).
+    """
+    model = make_model(True, replay_ratio=0.0)
+    model.learn(100)
+    with th.no_grad():
+        model.policy.action_net.bias.add_(6.0)  # the mean moves by 6 std of mu or more: log rho of -20 and below
+    calls: list[tuple[th.Tensor, int, th.Tensor]] = []
+    retrace_traces = acer_module.retrace_traces
+
+    def spy(log_ratio: th.Tensor, action_dim: int = 1) -> th.Tensor:
+        out = retrace_traces(log_ratio, action_dim)
+        calls.append((log_ratio, action_dim, out))
+        return out
+
+    monkeypatch.setattr(acer_module, "retrace_traces", spy)
+    batch = model.replay_buffer.sample(16, n_steps=model.n_steps)
+    n_rows, d = batch.rewards.numel(), 2
+    with th.no_grad():  # the policy that the update evaluates, before its optimizer step
+        stats, _ = model.policy.statistics(batch.observations)
+        mean = stats[:n_rows, :d].double()
+        log_std = stats[:n_rows, d:].double()
+    model._update(batch)
+    _, action_dim, traces = calls[0]
+    assert action_dim == d
+    actions = batch.actions.reshape(n_rows, d).double()
+    behaviour = batch.behaviour_stats.reshape(n_rows, 2 * d).double()
+    log_pi = Normal(mean, log_std.exp()).log_prob(actions).sum(-1)
+    log_mu = Normal(behaviour[:, :d], behaviour[:, d:].exp()).log_prob(actions).sum(-1)
+    log_rho = log_pi - log_mu
+    assert (log_rho < -25).sum() >= 5, log_rho.min()
+    th.testing.assert_close(traces.double(), th.exp(th.clamp(log_rho / d, max=0.0)), rtol=1e-3, atol=1e-12)

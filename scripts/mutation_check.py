@@ -1,0 +1,384 @@
+"""
+Mutation check of ACER's update wiring: plant single-line breakages, one at a time, and run the fast suite on each.
+
+Every mutant below is a change an adversary would make to the update (a swapped argument, a dropped term, a wrong
+detach, sign or index, an off-by-one in a segment). Each is applied to a copy of the package in a temporary folder,
+then ``tests/test_wiring.py`` runs on it and, if that passes, the whole fast suite: a mutant is *caught* when some
+test fails. The check fails (exit code 1) if any mutant survives, or if the suite does not pass unmutated.
+
+    python scripts/mutation_check.py                 # every mutant, report in docs/mutation_report.md
+    python scripts/mutation_check.py --only M03 M07  # some of them
+"""
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Mutant:
+    """One planted breakage: ``original`` (found exactly once in ``path``) replaced by ``mutated``."""
+
+    name: str
+    path: str
+    original: str
+    mutated: str
+    description: str
+
+
+MUTANTS = [
+    # ---------------------------------------------------------------- acer.py: what train() feeds the pieces
+    Mutant(
+        "M01",
+        "sb3_acer/acer.py",
+        "            q_opc,\n",
+        "            q_ret,\n",
+        "eq. 16: Q^ret instead of Q_opc in the continuous policy gradient",
+    ),
+    Mutant(
+        "M02",
+        "sb3_acer/acer.py",
+        "value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()",
+        "value_target = ((q_ret - q_taken) + values).detach()",
+        "eq. 14: the min(1, rho) weight of the value target dropped",
+    ),
+    Mutant(
+        "M03",
+        "sb3_acer/acer.py",
+        "traces = retrace_traces(log_ratio, policy.action_dim).view(n_steps, n_seg)",
+        "traces = retrace_traces(log_ratio).view(n_steps, n_seg)",
+        "continuous traces without the 1/d root",
+    ),
+    Mutant(
+        "M04",
+        "sb3_acer/acer.py",
+        "retrace_traces(log_ratio).view(n_steps, n_seg),  # min(1, rho)",
+        "th.clamp(ratio, max=self.truncation_clip).view(n_steps, n_seg),  # min(1, rho)",
+        "discrete traces min(c, rho) instead of min(1, rho)",
+    ),
+    Mutant(
+        "M05",
+        "sb3_acer/acer.py",
+        "batches = [self.replay_buffer.latest(self.n_steps, env)]",
+        "batches = [self.replay_buffer.sample(batch_size, env, self.n_steps)]",
+        "the on-policy segment replaced by a replayed one",
+    ),
+    Mutant(
+        "M06",
+        "sb3_acer/acer.py",
+        "k = self.policy.kl_gradient(average_stats, phi)",
+        "k = self.policy.kl_gradient(phi, average_stats)",
+        "KL arguments swapped in k",
+    ),
+    Mutant(
+        "M07",
+        "sb3_acer/acer.py",
+        "z = trust_region_projection(g, k, self.trust_region_delta)",
+        "z = trust_region_projection(g, -k, self.trust_region_delta)",
+        "the sign of k flipped",
+    ),
+    Mutant(
+        "M08",
+        "sb3_acer/acer.py",
+        "        self.policy.update_average(self.average_decay)\n",
+        "",
+        "the average network never updated",
+    ),
+    Mutant(
+        "M09",
+        "sb3_acer/acer.py",
+        "g = surrogate_grad + self.ent_coef * self.policy.entropy_gradient(phi)",
+        "g = surrogate_grad",
+        "the entropy term does not reach g",
+    ),
+    Mutant(
+        "M10",
+        "sb3_acer/acer.py",
+        "return next_values * (1.0 - batch.terminated)",
+        "return next_values * (1.0 - self._ends(batch))",
+        "truncations bootstrap 0 instead of V of the terminal observation",
+    ),
+    Mutant(
+        "M11",
+        "sb3_acer/acer.py",
+        "        ends = self._ends(batch)\n",
+        "        ends = batch.terminated\n",
+        "continuous traces not cut at truncations",
+    ),
+    Mutant(
+        "M12",
+        "sb3_acer/acer.py",
+        "[-z / n_rows, None]",
+        "[z / n_rows, None]",
+        "the policy step back-propagated with the wrong sign",
+    ),
+    Mutant(
+        "M13",
+        "sb3_acer/acer.py",
+        "[stats, self.q_coef * critic_loss]",
+        "[stats, critic_loss]",
+        "q_coef dropped from the critic loss",
+    ),
+    Mutant(
+        "M14",
+        "sb3_acer/acer.py",
+        "policy.behaviour_log_prob(behaviour_stats, sampled),",
+        "log_prob_sampled,",
+        "eq. 16: rho' of the sampled action taken as 1",
+    ),
+    Mutant(
+        "M15",
+        "sb3_acer/acer.py",
+        "next_values = th.cat([values[1:], extra_values[:n_seg].unsqueeze(0)], dim=0)",
+        "next_values = th.cat([values[:-1], extra_values[:n_seg].unsqueeze(0)], dim=0)",
+        "V(x_{t+1}) off by one step",
+    ),
+    Mutant(
+        "M16",
+        "sb3_acer/acer.py",
+        "value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()",
+        "value_target = th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values",
+        "eq. 14: the value target not detached (the V loss pulls on Q~ and on its own target)",
+    ),
+    Mutant(
+        "M17",
+        "sb3_acer/acer.py",
+        "return self.policy.unscale_action(clipped).astype(self.action_space.dtype), buffer_actions",
+        "return self.policy.unscale_action(clipped).astype(self.action_space.dtype), clipped",
+        "the replay stores the clipped action, not the sample whose density mu is",
+    ),
+    Mutant(
+        "M18",
+        "sb3_acer/acer.py",
+        "kl = self.policy.kl_from_average(average_stats, phi)\n        if self.trust_region:\n"
+        "            k = self.policy.kl_gradient(average_stats, phi)",
+        "kl = self.policy.kl_from_average(average_stats, phi)\n        if self.trust_region:\n"
+        "            k = self.policy.kl_gradient(stats_all[:n_rows].detach(), phi)",
+        "k taken against the online policy itself instead of the average network",
+    ),
+    Mutant(
+        "M36",
+        "sb3_acer/acer.py",
+        "        log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)\n",
+        "        log_ratio = th.log(ratio)\n",
+        "continuous traces fed the clamped ratio (the trace floor, wired in train())",
+    ),
+    # ---------------------------------------------------------------- targets.py
+    Mutant(
+        "M19",
+        "sb3_acer/targets.py",
+        "return th.exp(th.clamp(log_ratio / action_dim, max=0.0))",
+        "return th.exp(th.clamp(log_ratio.clamp(min=-LOG_RATIO_CLAMP) / action_dim, max=0.0))",
+        "the trace floor: traces from the clamped log-ratio",
+    ),
+    Mutant(
+        "M20",
+        "sb3_acer/targets.py",
+        "corrections.append(th.addcmul(offsets[step], factors[step], corrections[-1]))",
+        "corrections.append(th.addcmul(offsets[step - 1], factors[step - 1], corrections[-1]))",
+        "Retrace recursion: trace of step t instead of t + 1",
+    ),
+    Mutant(
+        "M21",
+        "sb3_acer/targets.py",
+        "continues = gamma * (1.0 - ends)  # (T, B)",
+        "continues = gamma * th.ones_like(ends)  # (T, B)",
+        "Retrace: corrections not cut at episode ends",
+    ),
+    # ---------------------------------------------------------------- surrogates.py
+    Mutant(
+        "M22",
+        "sb3_acer/surrogates.py",
+        "correction_grad = th.clamp(1.0 - truncation_clip / ratios, min=0.0) * probs * (q_values - values)",
+        "correction_grad = th.clamp(1.0 - truncation_clip / ratios, min=0.0) * (q_values - values)",
+        "eq. 9: pi(a) dropped from the exact-sum bias correction",
+    ),
+    Mutant(
+        "M23",
+        "sb3_acer/surrogates.py",
+        "grad = log_prob_grad - probs * log_prob_grad.sum(dim=-1, keepdim=True)",
+        "grad = log_prob_grad",
+        "the chain rule through log_softmax dropped from g",
+    ),
+    Mutant(
+        "M24",
+        "sb3_acer/surrogates.py",
+        "correction = correction_weight * log_prob_sampled * (q_sampled.detach() - values)",
+        "correction = correction_weight * log_prob_sampled * (q_opc.detach() - values)",
+        "eq. 16: the bias correction uses Q_opc of a_t instead of Q~ of the sampled action",
+    ),
+    Mutant(
+        "M25",
+        "sb3_acer/surrogates.py",
+        "correction_weight = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0)",
+        "correction_weight = th.clamp(1.0 - ratio_sampled / truncation_clip, min=0.0)",
+        "eq. 16: [1 - c / rho']_+ inverted",
+    ),
+    # ---------------------------------------------------------------- policies.py
+    Mutant(
+        "M26",
+        "sb3_acer/policies.py",
+        "q_tilde = values + advantages[:n_actions] - advantages[n_actions:].mean(dim=0)",
+        "q_tilde = values + advantages[:n_actions]",
+        "stochastic dueling network: the sampled mean of A not subtracted",
+    ),
+    Mutant(
+        "M27",
+        "sb3_acer/policies.py",
+        "mean_grad = (mean - mean_avg) * inv_var",
+        "mean_grad = (mean_avg - mean) * inv_var",
+        "Gaussian k: wrong sign w.r.t. the mean",
+    ),
+    Mutant(
+        "M28",
+        "sb3_acer/policies.py",
+        "th._foreach_lerp_(average, online, 1.0 - decay)",
+        "th._foreach_lerp_(average, online, decay)",
+        "Polyak weights swapped (alpha for 1 - alpha)",
+    ),
+    Mutant(
+        "M29",
+        "sb3_acer/policies.py",
+        "return -probs * (log_probs + entropy)",
+        "return probs * (log_probs + entropy)",
+        "entropy gradient with the wrong sign",
+    ),
+    Mutant(
+        "M30",
+        "sb3_acer/policies.py",
+        "all_actions = th.cat([actions, samples], dim=0).clamp(-1.0, 1.0)",
+        "all_actions = th.cat([actions, samples], dim=0)",
+        "the critic sees the unclipped action",
+    ),
+    # ---------------------------------------------------------------- buffers.py
+    Mutant(
+        "M31",
+        "sb3_acer/buffers.py",
+        "starts = np.full(self.n_envs, (self.pos - n_steps) % self.buffer_size)",
+        "starts = np.full(self.n_envs, (self.pos - n_steps - 1) % self.buffer_size)",
+        "the on-policy segment off by one step",
+    ),
+    Mutant(
+        "M32",
+        "sb3_acer/buffers.py",
+        "next_rows = np.where(follows_newest, last_rows, (last_rows + 1) % self.buffer_size)",
+        "next_rows = np.where(follows_newest, last_rows, last_rows % self.buffer_size)",
+        "the bootstrap observation is the last step's own",
+    ),
+    Mutant(
+        "M33",
+        "sb3_acer/buffers.py",
+        "truncated_index=self._as_tensor(trunc_t * n_seg + trunc_b),",
+        "truncated_index=self._as_tensor(trunc_b * n_steps + trunc_t),",
+        "terminal observations put at the wrong (batch-major) rows",
+    ),
+    Mutant(
+        "M34",
+        "sb3_acer/buffers.py",
+        "        self.terminated[row] = done & ~truncated\n",
+        "        self.terminated[row] = done\n",
+        "truncations stored as terminations too",
+    ),
+    Mutant(
+        "M35",
+        "sb3_acer/policies.py",
+        "        return super().train(False)\n",
+        "        return super().train(mode)\n",
+        "the average network follows the policy into training mode (dropout in the KL target)",
+    ),
+]
+
+
+def _copy_tree(dest: Path) -> None:
+    for name in ("sb3_acer", "tests", "hyperparams", "scripts"):
+        shutil.copytree(ROOT / name, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, dest / name)
+
+
+def _run(args: list[str], cwd: Path, timeout: int) -> tuple[bool, str]:
+    env = {**os.environ, "PYTHONPATH": str(cwd), "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    try:
+        proc = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return False, "TIMEOUT"
+    return proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def _first_failure(output: str) -> str:
+    match = re.search(r"^FAILED (\S+)", output, flags=re.MULTILINE) or re.search(r"^ERROR (\S+)", output, flags=re.MULTILINE)
+    return match.group(1) if match else ("timeout" if output == "TIMEOUT" else "(exit code only)")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", nargs="+", default=None, help="names of the mutants to run (default: all)")
+    parser.add_argument("--report", type=Path, default=ROOT / "docs" / "mutation_report.md")
+    parser.add_argument("--workers", type=int, default=2, help="pytest-xdist workers for the full-suite stage")
+    args = parser.parse_args()
+    mutants = [m for m in MUTANTS if args.only is None or m.name in args.only]
+    if args.only and len(mutants) != len(args.only):
+        raise ValueError(f"unknown mutants in --only {args.only}: known {[m.name for m in MUTANTS]}")
+    pytest = [sys.executable, "-m", "pytest", "-x", "-q", "-rfE", "-p", "no:cacheprovider", "--timeout", "300"]
+    results = []
+    with tempfile.TemporaryDirectory(prefix="acer-mutation-") as tmp:
+        work = Path(tmp)
+        _copy_tree(work)
+        ok, out = _run([sys.executable, "-c", "import sb3_acer; print(sb3_acer.__file__)"], work, 60)
+        if not ok or not out.strip().startswith(str(work)):
+            raise RuntimeError(f"the copy's sb3_acer is not the one imported: {out}")
+        ok, out = _run([*pytest, "tests/test_wiring.py"], work, 600)
+        if not ok:
+            print(out)
+            raise RuntimeError("tests/test_wiring.py fails without any mutant")
+        for mutant in mutants:
+            target = work / mutant.path
+            source = (ROOT / mutant.path).read_text()
+            n_found = source.count(mutant.original)
+            if n_found != 1:
+                raise ValueError(f"{mutant.name}: the original text occurs {n_found} times in {mutant.path}, not once")
+            target.write_text(source.replace(mutant.original, mutant.mutated))
+            start = time.perf_counter()
+            caught, out = _run([*pytest, "tests/test_wiring.py"], work, 600)
+            stage = "test_wiring.py"
+            if caught:  # the wiring tests passed: the whole fast suite
+                caught, out = _run([*pytest, "tests", "-n", str(args.workers)], work, 1200)
+                stage = "fast suite"
+            killed = not caught
+            by = _first_failure(out) if killed else "-"
+            results.append((mutant, killed, stage, by, time.perf_counter() - start))
+            print(f"{mutant.name} {'caught' if killed else 'SURVIVED'} ({stage}: {by}) {mutant.description}", flush=True)
+            target.write_text(source)
+    lines = [
+        "# Mutation check of the update's wiring",
+        "",
+        "`python scripts/mutation_check.py` (or `make mutation`) plants each breakage below, one at a time, in a copy of",
+        "the package, runs `tests/test_wiring.py` and, if it passes, the whole fast suite. A mutant is caught when a test",
+        "fails; the first failing test is named.",
+        "",
+        "| mutant | file | breakage | caught | by |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for mutant, killed, _, by, _ in results:
+        lines.append(f"| {mutant.name} | `{mutant.path}` | {mutant.description} | {'yes' if killed else '**no**'} | `{by}` |")
+    n_caught = sum(killed for _, killed, *_ in results)
+    lines += ["", f"{n_caught} of {len(results)} mutants caught.", ""]
+    if args.only is None:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text("\n".join(lines))
+        print(f"report: {args.report}")
+    print(f"{n_caught} of {len(results)} mutants caught")
+    return 0 if n_caught == len(results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
