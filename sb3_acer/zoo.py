@@ -278,18 +278,20 @@ def prepare_study(
 
     Workers started together on a fresh storage race to create its schema; Optuna then fails in
     some of them (sqlite: ``table alembic_version already exists``, ``UNIQUE constraint failed:
-    alembic_version.version_num``). Here one worker at a time creates the storage and the study
+    alembic_version.version_num``; PostgreSQL: ``duplicate key value violates unique constraint
+    "pg_type_typname_nsp_index"``). Here one worker at a time creates the storage and the study
     (see :func:`_storage_creation_lock`), and a creation that fails with a database error is tried
-    again (up to ``attempts`` times, with random waits of up to a few seconds), so that the zoo
+    again (up to ``attempts`` times, after random waits that grow to about 5 s), so that the zoo
     then only opens them. ``--storage`` values are those of rl-zoo3: a SQLAlchemy URL (sqlite,
-    PostgreSQL, MySQL) or a journal file (a path ending in ``.log``).
+    PostgreSQL, MySQL: retries only) or a journal file (a path ending in ``.log``).
 
     :param storage: the zoo's ``--storage``
     :param study_name: the zoo's ``--study-name`` (None: only the storage is created, the zoo
         then creates a study of its own)
     :param direction: direction of the study (the zoo maximises the evaluation reward)
     :param attempts: number of attempts before the last error is raised
-    :param lock_timeout: seconds to wait for the lock of a sqlite storage
+    :param lock_timeout: seconds to wait for the file lock of a sqlite storage (PostgreSQL's advisory lock waits
+        as long as the worker that holds it)
     """
     import optuna
 

@@ -3,6 +3,9 @@ Train ACER with the RL Baselines3 Zoo; every ``rl_zoo3.train`` flag works.
 
 ``python scripts/train.py --env CartPole-v1`` (``--algo`` defaults to ``acer``; the repository's
 ``hyperparams/acer.yml`` is used unless ``--conf-file`` / ``-conf`` is given). Runs from any folder.
+
+Many tuning workers may start at once on one ``--storage``; ``--save-freq`` checkpoints can be resumed with ``-i``
+(see ``docs/reliability.md``).
 """
 
 import sys
