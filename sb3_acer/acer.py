@@ -28,7 +28,9 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_acer.buffers import TensorObs, TrajectoryReplayBuffer, TrajectorySamples, check_replay_buffer
+from sb3_acer.buffers import TrajectoryReplayBuffer, TrajectorySamples, check_replay_buffer
+from sb3_acer.critics import QCritic, StochasticDuelingCritic
+from sb3_acer.distributions import DiagGaussian
 from sb3_acer.frame_stack import select_replay_buffer
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
@@ -62,13 +64,6 @@ class UpdateTerms(NamedTuple):
     q_ret: th.Tensor  # Retrace targets, (N,)
     critic_loss: th.Tensor  # scalar
     ratio: th.Tensor  # rho_t, (N,)
-
-
-def _rows(obs: TensorObs, stop: int) -> TensorObs:
-    """The first ``stop`` rows of array or dict observations."""
-    if isinstance(obs, dict):
-        return {key: value[:stop] for key, value in obs.items()}
-    return obs[:stop]
 
 
 def _clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> th.Tensor:
@@ -264,6 +259,8 @@ class ACER(OffPolicyAlgorithm):
         self.policy = self.policy_class(  # type: ignore[assignment]
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         ).to(self.device)
+        #: the action-space specific terms of an update (Algorithm 2 or 3), chosen once
+        self._terms = self._discrete_terms if isinstance(self.action_space, spaces.Discrete) else self._continuous_terms
         # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds
         self.train_freq = TrainFreq(self.n_steps, TrainFrequencyUnit.STEP)  # type: ignore[assignment]
         self._last_behaviour_stats: np.ndarray | None = None
@@ -376,36 +373,35 @@ class ACER(OffPolicyAlgorithm):
         self._n_updates += len(batches)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/updates_per_train", len(batches))
-        for name, value in zip(DIAGNOSTICS, diagnostics):
+        for name, value in zip(DIAGNOSTICS, diagnostics, strict=True):
             self.logger.record(f"train/{name}", float(value))
 
     def _update(self, batch: TrajectorySamples) -> np.ndarray:
         """
         One ACER update (Algorithm 2 for Discrete actions, Algorithm 3 for Box actions).
 
-        The gradient ``g`` w.r.t. the statistics ``phi`` (see ``ACERPolicy``) of every state is the
+        The gradient ``g`` w.r.t. the statistics ``phi`` (see :mod:`sb3_acer.distributions`) of every state is the
         bias-corrected policy gradient plus ``ent_coef`` times the entropy gradient; it is projected
         row by row onto the trust region of the average policy, then back-propagated from ``phi``
         into the network as the mean over the ``T * B`` states.
 
         :return: the values of ``DIAGNOSTICS``
         """
-        n_steps, n_seg = batch.rewards.shape
-        n_rows = n_steps * n_seg
+        distribution = self.policy.distribution
+        n_rows = batch.n_rows
         # One forward pass over the segment, bootstrap and terminal observations (T * B + B + K rows)
         stats_all, latent_all = self.policy.statistics(batch.observations)
         stats = stats_all[:n_rows]
         phi = stats.detach()  # the statistics on which g, k and z live
-        terms = self._discrete_terms if self.policy.is_discrete else self._continuous_terms
-        surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = terms(batch, phi, stats_all, latent_all)
+        surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = self._terms(batch, phi, stats_all, latent_all)
 
-        entropy = self.policy.entropy(phi)
+        entropy = distribution.entropy(phi)
         # g: gradient w.r.t. phi of each state's objective truncated + correction + ent_coef * entropy
-        g = surrogate_grad + self.ent_coef * self.policy.entropy_gradient(phi)  # (T * B, p)
-        average_stats = self.policy.average_statistics(_rows(batch.observations, n_rows))
-        kl = self.policy.kl_from_average(average_stats, phi)
+        g = surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)  # (T * B, p)
+        average_stats = self.policy.average_statistics(batch.segment_observations)
+        kl = distribution.kl(average_stats, phi)
         if self.trust_region:
-            k = self.policy.kl_gradient(average_stats, phi)  # (T * B, p)
+            k = distribution.kl_gradient(average_stats, phi)  # (T * B, p)
             z = trust_region_projection(g, k, self.trust_region_delta)
         else:
             z = g
@@ -416,26 +412,21 @@ class ACER(OffPolicyAlgorithm):
         th.autograd.backward([stats, self.q_coef * critic_loss], [-z / n_rows, None])
         grad_norm = _clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
         with th.no_grad():
-            values = (
-                th.stack(
-                    [
-                        -surrogate.truncated.mean(),
-                        -surrogate.correction.mean(),
-                        critic_loss,
-                        entropy.mean(),
-                        surrogate.truncated_weight.mean(),
-                        (ratio > self.truncation_clip).float().mean(),
-                        kl.mean(),
-                        (g - z).norm(dim=-1).mean(),
-                        _explained_variance(q_taken.flatten(), q_ret.flatten()),
-                        grad_norm,
-                        q_ret.mean(),
-                    ]
-                )
-                .cpu()
-                .numpy()
-            )
-        non_finite = [name for name, value in zip(DIAGNOSTICS, values) if not np.isfinite(value)]
+            diagnostics = {
+                "policy_loss": -surrogate.truncated.mean(),
+                "bias_correction": -surrogate.correction.mean(),
+                "q_loss": critic_loss,
+                "entropy": entropy.mean(),
+                "truncated_weight": surrogate.truncated_weight.mean(),
+                "ratio_above_c": (ratio > self.truncation_clip).float().mean(),
+                "kl_to_average": kl.mean(),
+                "trust_region_adjustment": (g - z).norm(dim=-1).mean(),
+                "explained_variance": _explained_variance(q_taken.flatten(), q_ret.flatten()),
+                "grad_norm": grad_norm,
+                "q_ret": q_ret.mean(),
+            }
+            values = th.stack([diagnostics[name] for name in DIAGNOSTICS]).cpu().numpy()
+        non_finite = [name for name, value in zip(DIAGNOSTICS, values, strict=True) if not np.isfinite(value)]
         if non_finite:
             raise ValueError(
                 f"ACER update stopped before the optimizer step: non-finite {', '.join(non_finite)} "
@@ -445,20 +436,19 @@ class ACER(OffPolicyAlgorithm):
         self.policy.update_average(self.average_decay)
         return values
 
-    def _next_values(self, values: th.Tensor, extra_values: th.Tensor, batch: TrajectorySamples) -> th.Tensor:
+    def _next_values(self, values_all: th.Tensor, batch: TrajectorySamples) -> th.Tensor:
         """
         ``V(x_{t+1})`` of every step: 0 where the episode terminated, V of the terminal observation
         where it was truncated, else V of the next row (the bootstrap observation at ``t = T - 1``).
 
-        :param values: ``V(x_t)`` of the segment steps, ``(T, B)``
-        :param extra_values: V of the ``B`` bootstrap and ``K`` terminal observations, ``(B + K,)``
+        :param values_all: V of every row of the batch, ``(T * B + B + K,)``
         :return: ``(T, B)``
         """
-        n_seg = values.shape[1]
-        # (T, B) -> rows 1..T-1 followed by the bootstrap row
-        next_values = th.cat([values[1:], extra_values[:n_seg].unsqueeze(0)], dim=0)
+        values, bootstrap_values, terminal_values = batch.split_rows(values_all)
+        # (T, B): rows 1..T-1 followed by the bootstrap row
+        next_values = th.cat([values[1:], bootstrap_values.unsqueeze(0)], dim=0)
         if batch.truncated_index.numel() > 0:  # (T, B) -> (T * B,) flat rows of the truncated steps
-            next_values.view(-1).index_put_((batch.truncated_index,), extra_values[n_seg:])
+            next_values.view(-1).index_put_((batch.truncated_index,), terminal_values)
         return next_values * (1.0 - batch.terminated)
 
     def _ends(self, batch: TrajectorySamples) -> th.Tensor:
@@ -469,8 +459,10 @@ class ACER(OffPolicyAlgorithm):
     ) -> UpdateTerms:
         """Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate and its closed-form gradient, Q loss."""
         n_steps, n_seg = batch.rewards.shape
-        n_rows = n_steps * n_seg
-        q_all = self.policy.q_values(latent_all)  # (T * B + B + K, n_actions)
+        n_rows = batch.n_rows
+        critic = self.policy.critic
+        assert isinstance(critic, QCritic)
+        q_all = critic(latent_all)  # (T * B + B + K, n_actions)
         q_values = q_all[:n_rows]
         with th.no_grad():
             values_all = (F.softmax(stats_all, dim=-1) * q_all).sum(dim=-1)  # V = sum_a pi(a) Q(x, a)
@@ -481,10 +473,9 @@ class ACER(OffPolicyAlgorithm):
         q_taken = q_values.gather(1, taken).squeeze(1)
         log_ratio = log_importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
         ratio = importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
-        next_values = self._next_values(values_all[:n_rows].view(n_steps, n_seg), values_all[n_rows:], batch)
         q_ret = retrace_targets(
             batch.rewards,
-            next_values,
+            self._next_values(values_all, batch),
             q_taken.detach().view(n_steps, n_seg),
             retrace_traces(log_ratio).view(n_steps, n_seg),  # min(1, rho), from the unclamped log-ratio
             self._ends(batch),
@@ -501,27 +492,29 @@ class ACER(OffPolicyAlgorithm):
     ) -> UpdateTerms:
         """Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate and its gradient, eq. 14 critic."""
         n_steps, n_seg = batch.rewards.shape
-        n_rows = n_steps * n_seg
-        policy = self.policy
+        n_rows = batch.n_rows
+        distribution, critic = self.policy.distribution, self.policy.critic
+        assert isinstance(distribution, DiagGaussian) and isinstance(critic, StochasticDuelingCritic)
         phi = phi.detach().requires_grad_(True)  # the leaf of the surrogate's gradient
         actions = batch.actions.reshape(n_rows, -1)  # (T, B, d) -> (T * B, d)
         behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
-        sampled = policy.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
+        sampled = distribution.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
+        sdn_samples = distribution.sample(phi, self.n_sdn_samples)  # u_i ~ pi(.|x_t), (n, T * B, d)
         # (2, T * B, d) -> Q~ (2, T * B): at the taken and at the sampled action
-        q_tilde, values = policy.dueling_q_values(phi, latent_all[:n_rows], th.stack([actions, sampled]), self.n_sdn_samples)
+        q_tilde, values = critic(latent_all[:n_rows], th.stack([actions, sampled]), sdn_samples)
         q_taken, q_sampled = q_tilde
         with th.no_grad():
-            extra_values = policy.state_values(stats_all[n_rows:], latent_all[n_rows:])
-        log_prob_taken = policy.log_prob(phi, actions)
-        log_prob_sampled = policy.log_prob(phi, sampled)
-        behaviour_log_prob_taken = policy.behaviour_log_prob(behaviour_stats, actions)
+            extra_values = critic.values(None, latent_all[n_rows:])  # (B + K,)
+        log_prob_taken = distribution.log_prob(phi, actions)
+        log_prob_sampled = distribution.log_prob(phi, sampled)
+        behaviour_log_prob_taken = distribution.behaviour_log_prob(behaviour_stats, actions)
         ratio = importance_ratio(log_prob_taken, behaviour_log_prob_taken)
-        next_values = self._next_values(values.detach().view(n_steps, n_seg), extra_values, batch)
+        next_values = self._next_values(th.cat([values.detach(), extra_values]), batch)
         ends = self._ends(batch)
         q_taken_tb = q_taken.detach().view(n_steps, n_seg)
         # min(1, rho^(1/d)) from the unclamped log-ratio: a clamped one would put a floor exp(-20/d) under the traces
         log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)
-        traces = retrace_traces(log_ratio, policy.action_dim).view(n_steps, n_seg)
+        traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)
         q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, self.gamma).flatten()
         q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, self.gamma).flatten()
         surrogate = continuous_policy_surrogate(
@@ -529,7 +522,7 @@ class ACER(OffPolicyAlgorithm):
             behaviour_log_prob_taken,
             q_opc,
             log_prob_sampled,
-            policy.behaviour_log_prob(behaviour_stats, sampled),
+            distribution.behaviour_log_prob(behaviour_stats, sampled),
             q_sampled,
             values,
             self.truncation_clip,
@@ -598,7 +591,7 @@ class ACER(OffPolicyAlgorithm):
             buffer.close_episodes()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_last_behaviour_stats"]
+        return [*super()._excluded_save_params(), "_last_behaviour_stats", "_terms"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

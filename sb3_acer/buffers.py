@@ -47,6 +47,34 @@ class TrajectorySamples(NamedTuple):
     behaviour_stats: th.Tensor  # (T, B, p_mu)
     truncated_index: th.Tensor  # (K,) flat indices t * B + b of the truncated steps
 
+    @property
+    def n_rows(self) -> int:
+        """``T * B``: the number of segment steps, the first rows of ``observations``."""
+        return self.rewards.numel()
+
+    @property
+    def segment_observations(self) -> TensorObs:
+        """The observations of the ``T * B`` segment steps, row ``t * B + b``."""
+        n_rows = self.n_rows
+        if isinstance(self.observations, dict):
+            return {key: value[:n_rows] for key, value in self.observations.items()}
+        return self.observations[:n_rows]
+
+    def split_rows(self, values: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """
+        A quantity computed on every row of ``observations``, split by the kind of row.
+
+        :param values: one value per row, ``(T * B + B + K, ...)``
+        :return: the segment steps ``(T, B, ...)``, the bootstrap observations ``(B, ...)`` (row ``b`` follows the
+            last step of segment ``b``) and the terminal observations of the truncated steps ``(K, ...)`` (in the order
+            of ``truncated_index``)
+        """
+        n_steps, n_seg = self.rewards.shape
+        n_rows = n_steps * n_seg
+        # (T * B, ...) -> (T, B, ...)
+        segment = values[:n_rows].view(n_steps, n_seg, *values.shape[1:])
+        return segment, values[n_rows : n_rows + n_seg], values[n_rows + n_seg :]
+
 
 def _map_obs(fn: Any, *obs: Any) -> Any:
     """Apply ``fn`` to array observations, or key by key to dict observations."""

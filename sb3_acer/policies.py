@@ -1,18 +1,11 @@
 """
 ACER policies: one network with a policy head and a critic head (Wang et al., 2017).
 
-* ``spaces.Discrete`` actions: the policy head gives logits, the critic head ``Q(x, .)`` for every
-  action (Section 3), and ``V(x) = sum_a pi(a|x) Q(x, a)``.
-* ``spaces.Box`` actions: a diagonal Gaussian in the normalised action space ``[-1, 1]^d`` and a
-  stochastic dueling network (Section 4, Fig. 2): heads ``V(x)`` and ``A(x, a)``, with
-  ``Q~(x, a) = V(x) + A(x, a) - (1/n) sum_i A(x, u_i)``, ``u_i ~ pi(.|x)``.
-
-The *distribution statistics* ``phi`` on which the trust region acts (eq. 11-12) are:
-
-* discrete: the logits (unnormalised log-probabilities); the KL and the log-probabilities are
-  computed with ``log_softmax``, so a near-deterministic policy never divides by a probability;
-* Box with a learned state-independent log-std: the mean and the log-std, ``(N, 2d)``;
-* Box with a fixed std: the mean only, ``(N, d)``.
+The policy holds the networks: a features extractor shared by both heads, SB3's ``MlpExtractor``, the output layer
+of the distribution statistics ``phi`` (``action_net``, plus a state-independent ``log_std`` for Box actions), the
+critic (:mod:`sb3_acer.critics`: ``Q`` for ``Discrete`` actions, the stochastic dueling network for ``Box``) and the
+average policy network. The maths of the action distribution on ``phi`` (densities, entropy, KL and their closed-form
+gradients, samples) is the :mod:`sb3_acer.distributions` family chosen once from the action space (``distribution``).
 
 The average policy network (``average_policy``, eq. 11) is a copy of every module the policy head
 depends on; it lives inside the policy, so ``state_dict()``, save/load and ``.to(device)`` carry it.
@@ -34,15 +27,13 @@ from stable_baselines3.common.torch_layers import (
     FlattenExtractor,
     MlpExtractor,
     NatureCNN,
-    create_mlp,
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
-from torch.nn import functional as F
 
-#: Bounds of the Gaussian log-std, as in SB3's SAC: they keep densities and KLs finite.
-LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-_LOG_SQRT_2PI = 0.5 * float(np.log(2.0 * np.pi))
+from sb3_acer.critics import QCritic, StochasticDuelingCritic
+from sb3_acer.distributions import ACERDistribution, make_distribution
+
 #: Adam's fused kernel runs on cpu from torch 2.4 on (cuda before)
 _FUSED_ADAM_ON_CPU = tuple(int(part) for part in th.__version__.split("+")[0].split(".")[:2]) >= (2, 4)
 
@@ -174,20 +165,17 @@ class ACERPolicy(BasePolicy):
         latent_pi, latent_vf = self.mlp_extractor.latent_dim_pi, self.mlp_extractor.latent_dim_vf
         self.action_net = nn.Linear(latent_pi, self.action_dim)  # logits, or the Gaussian mean
         self.log_std: nn.Parameter | None = None
-        critic_heads: list[nn.Module]
+        self.critic: QCritic | StochasticDuelingCritic
         if self.is_discrete:
-            self.q_net = nn.Linear(latent_vf, self.action_dim)
-            critic_heads = [self.q_net]
+            self.critic = QCritic(latent_vf, self.action_dim)
         else:
             self.log_std = nn.Parameter(th.full((self.action_dim,), float(self.log_std_init)), requires_grad=self.learn_std)
-            self.value_net = nn.Linear(latent_vf, 1)
-            self.advantage_net = nn.Sequential(
-                *create_mlp(latent_vf + self.action_dim, 1, self.advantage_net_arch, self.activation_fn)
-            )
-            critic_heads = [self.value_net, self.advantage_net]
+            self.critic = StochasticDuelingCritic(latent_vf, self.action_dim, self.advantage_net_arch, self.activation_fn)
+        #: the maths of the action distribution on the statistics phi
+        self.distribution: ACERDistribution = make_distribution(self.action_space, self.learn_std, self.log_std)
         if self.ortho_init:
             gains = {self.features_extractor: np.sqrt(2), self.mlp_extractor: np.sqrt(2), self.action_net: 0.01}
-            gains.update({head: 1.0 for head in critic_heads})
+            gains.update({head: 1.0 for head in self.critic.children()})
             for module, gain in gains.items():
                 module.apply(partial(self.init_weights, gain=gain))
         self.average_policy = AveragePolicy(
@@ -244,28 +232,6 @@ class ACERPolicy(BasePolicy):
 
     # ------------------------------------------------------------------ statistics phi
 
-    def _statistics(self, action_out: th.Tensor, log_std: th.Tensor | None) -> th.Tensor:
-        """Distribution statistics ``phi`` from the output layer (see the module docstring)."""
-        if self.is_discrete or not self.learn_std:
-            return action_out
-        assert log_std is not None
-        # (d,) -> (N, d), then (N, d) + (N, d) -> (N, 2d)
-        return th.cat([action_out, log_std.expand_as(action_out)], dim=-1)
-
-    def mean_log_std(self, stats: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """
-        Gaussian mean and (clamped) log-std from the statistics ``phi``.
-
-        :param stats: ``phi``, ``(N, 2d)`` or ``(N, d)`` with a fixed std
-        :return: mean ``(N, d)`` and log-std ``(N, d)``
-        """
-        if self.learn_std:
-            mean, log_std = stats.split(self.action_dim, dim=-1)
-        else:
-            assert self.log_std is not None
-            mean, log_std = stats, self.log_std.expand_as(stats)
-        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
-
     def statistics(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """
         One pass through the shared network.
@@ -275,7 +241,7 @@ class ACERPolicy(BasePolicy):
         """
         features = self.extract_features(obs, self.features_extractor)
         latent_pi, latent_vf = self.mlp_extractor(features)
-        return self._statistics(self.action_net(latent_pi), self.log_std), latent_vf
+        return self.distribution.statistics(self.action_net(latent_pi)), latent_vf
 
     def average_statistics(self, obs: PyTorchObs) -> th.Tensor:
         """
@@ -287,186 +253,7 @@ class ACERPolicy(BasePolicy):
         average = self.average_policy
         with th.no_grad():
             features = self.extract_features(obs, average.features_extractor)
-            return self._statistics(average.action_net(average.policy_net(features)), average.log_std)
-
-    def log_prob(self, stats: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """
-        Log-density of Box actions under the Gaussian ``phi``, summed over action dimensions.
-
-        :param stats: ``phi``, ``(..., p)``
-        :param actions: actions in ``[-1, 1]`` space (not clipped), ``(..., d)``
-        :return: ``log pi(a|x)``, ``(...)``
-        """
-        mean, log_std = self.mean_log_std(stats)
-        return gaussian_log_prob(actions, mean, log_std)
-
-    def behaviour_statistics(self, stats: th.Tensor) -> th.Tensor:
-        """
-        What the replay buffer stores of mu: log-probabilities of every action (discrete), or the
-        Gaussian mean and log-std (Box).
-
-        :param stats: ``phi``, ``(N, p)``
-        :return: ``(N, n_actions)`` or ``(N, 2d)``
-        """
-        if self.is_discrete:
-            return F.log_softmax(stats, dim=-1)
-        return th.cat(self.mean_log_std(stats), dim=-1)
-
-    def behaviour_log_prob(self, behaviour_stats: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """
-        ``log mu(a|x)`` of Box actions from stored behaviour statistics.
-
-        :param behaviour_stats: stored mean and log-std, ``(..., 2d)``
-        :param actions: actions, ``(..., d)``
-        :return: ``(...)``
-        """
-        mean, log_std = behaviour_stats.split(self.action_dim, dim=-1)
-        return gaussian_log_prob(actions, mean, log_std)
-
-    def entropy(self, stats: th.Tensor) -> th.Tensor:
-        """
-        :param stats: ``phi``, ``(N, p)``
-        :return: entropy of ``f(.|phi)`` per row, ``(N,)``
-        """
-        if self.is_discrete:
-            log_probs = F.log_softmax(stats, dim=-1)
-            return -(log_probs.exp() * log_probs).sum(dim=-1)
-        _, log_std = self.mean_log_std(stats)
-        return (log_std + 0.5 + _LOG_SQRT_2PI).sum(dim=-1)
-
-    def kl_from_average(self, average_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
-        """
-        ``KL[f(.|phi_avg) || f(.|phi)]`` per row, summed over Box action dimensions (eq. 11).
-
-        :param average_stats: ``phi_avg``, ``(N, p)``
-        :param stats: ``phi``, ``(N, p)``
-        :return: ``(N,)``
-        """
-        if self.is_discrete:
-            log_p_avg, log_p = F.log_softmax(average_stats, dim=-1), F.log_softmax(stats, dim=-1)
-            return (log_p_avg.exp() * (log_p_avg - log_p)).sum(dim=-1)
-        mean_avg, log_std_avg = self.mean_log_std(average_stats)
-        mean, log_std = self.mean_log_std(stats)
-        var_ratio = th.exp(2.0 * (log_std_avg - log_std))
-        mean_term = ((mean_avg - mean) * th.exp(-log_std)) ** 2
-        return (log_std - log_std_avg + 0.5 * (var_ratio + mean_term - 1.0)).sum(dim=-1)
-
-    def _stats_gradient(self, stats: th.Tensor, mean_grad: th.Tensor, log_std_grad: th.Tensor) -> th.Tensor:
-        """
-        Gradient w.r.t. ``phi`` of a Box function of ``mean_log_std(phi)``, from its gradients w.r.t. the
-        mean and the clamped log-std (zero where the clamp is active, as autograd has it).
-
-        :param stats: ``phi``, ``(N, p)``
-        :param mean_grad: ``(N, d)``
-        :param log_std_grad: ``(N, d)``
-        :return: ``(N, p)``
-        """
-        if not self.learn_std:
-            return mean_grad  # phi is the mean only
-        log_std = stats[..., self.action_dim :]  # before the clamp
-        inside = (log_std >= LOG_STD_MIN) & (log_std <= LOG_STD_MAX)
-        return th.cat([mean_grad, log_std_grad * inside], dim=-1)
-
-    def entropy_gradient(self, stats: th.Tensor) -> th.Tensor:
-        """
-        Closed-form gradient of each row's ``entropy(phi)`` w.r.t. ``phi`` (tested against autograd):
-        ``-pi (log pi + H)`` for logits, and 1 w.r.t. each (unclamped) Gaussian log-std.
-
-        :param stats: ``phi``, ``(N, p)``
-        :return: ``(N, p)``
-        """
-        with th.no_grad():
-            if self.is_discrete:
-                log_probs = F.log_softmax(stats, dim=-1)
-                probs = log_probs.exp()
-                entropy = -(probs * log_probs).sum(dim=-1, keepdim=True)
-                return -probs * (log_probs + entropy)
-            mean, _ = self.mean_log_std(stats)
-            return self._stats_gradient(stats, th.zeros_like(mean), th.ones_like(mean))
-
-    def kl_gradient(self, average_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
-        """
-        Closed-form ``k = d KL[f(.|phi_avg) || f(.|phi)] / d phi`` of each row (eq. 11, tested against
-        autograd of ``kl_from_average``): ``softmax(phi) - softmax(phi_avg)`` for logits, and for a Gaussian
-        ``(mean - mean_avg) / std^2`` w.r.t. the mean, ``1 - (std_avg^2 + (mean_avg - mean)^2) / std^2``
-        w.r.t. the log-std.
-
-        :param average_stats: ``phi_avg``, ``(N, p)``
-        :param stats: ``phi``, ``(N, p)``
-        :return: ``(N, p)``
-        """
-        with th.no_grad():
-            if self.is_discrete:
-                return F.softmax(stats, dim=-1) - F.softmax(average_stats, dim=-1)
-            mean_avg, log_std_avg = self.mean_log_std(average_stats)
-            mean, log_std = self.mean_log_std(stats)
-            inv_var = th.exp(-2.0 * log_std)
-            mean_grad = (mean - mean_avg) * inv_var
-            log_std_grad = 1.0 - (th.exp(2.0 * log_std_avg) + (mean_avg - mean) ** 2) * inv_var
-            return self._stats_gradient(stats, mean_grad, log_std_grad)
-
-    def sample(self, stats: th.Tensor, n_samples: int | None = None) -> th.Tensor:
-        """
-        Sample actions from ``f(.|phi)`` without gradient.
-
-        :param stats: ``phi``, ``(N, p)``
-        :param n_samples: draw ``(n_samples, N, ...)`` actions instead of ``(N, ...)``
-        :return: integer actions ``(N,)`` or Box actions in ``[-1, 1]`` space (not clipped) ``(N, d)``
-        """
-        shape = th.Size([] if n_samples is None else [n_samples])
-        with th.no_grad():
-            if self.is_discrete:
-                # the draws of Categorical(logits=stats).sample(shape), without its per-call argument checks
-                probs = F.softmax(stats, dim=-1).reshape(-1, stats.shape[-1])  # (..., n_actions) -> (N, n_actions)
-                samples = th.multinomial(probs, shape.numel(), replacement=True).T  # (n, N)
-                return samples.reshape(shape + stats.shape[:-1])
-            mean, log_std = self.mean_log_std(stats)
-            return mean + log_std.exp() * th.randn(shape + mean.shape, device=mean.device, dtype=mean.dtype)
-
-    # ------------------------------------------------------------------ critic
-
-    def q_values(self, latent_vf: th.Tensor) -> th.Tensor:
-        """
-        :param latent_vf: critic latent, ``(N, l)``
-        :return: ``Q(x, .)`` for every discrete action, ``(N, n_actions)``
-        """
-        return self.q_net(latent_vf)
-
-    def state_values(self, stats: th.Tensor, latent_vf: th.Tensor) -> th.Tensor:
-        """
-        ``V(x)``: ``sum_a pi(a|x) Q(x, a)`` (discrete) or the value head (Box).
-
-        :param stats: ``phi``, ``(N, p)``
-        :param latent_vf: critic latent, ``(N, l)``
-        :return: ``(N,)``
-        """
-        if self.is_discrete:
-            return (F.softmax(stats, dim=-1) * self.q_values(latent_vf)).sum(dim=-1)
-        return self.value_net(latent_vf).squeeze(-1)
-
-    def dueling_q_values(
-        self, stats: th.Tensor, latent_vf: th.Tensor, actions: th.Tensor, n_samples: int
-    ) -> tuple[th.Tensor, th.Tensor]:
-        """
-        Stochastic dueling network (Fig. 2): ``Q~(x, a) = V(x) + A(x, a) - (1/n) sum_i A(x, u_i)``,
-        ``u_i ~ pi(.|x)`` sampled without gradient. Actions are clipped to ``[-1, 1]`` before they
-        reach ``A``: the critic sees the action the environment received.
-
-        :param stats: ``phi``, ``(N, p)``
-        :param latent_vf: critic latent, ``(N, l)``
-        :param actions: ``m`` actions per state, ``(m, N, d)``
-        :param n_samples: ``n`` >= 1
-        :return: ``Q~`` for each action ``(m, N)`` and ``V(x)`` ``(N,)``
-        """
-        n_actions = actions.shape[0]
-        samples = self.sample(stats.detach(), n_samples)  # (n, N, d)
-        # (m + n, N, d) and (N, l) -> (m + n, N, l + d)
-        all_actions = th.cat([actions, samples], dim=0).clamp(-1.0, 1.0)
-        inputs = th.cat([latent_vf.expand(all_actions.shape[0], *latent_vf.shape), all_actions], dim=-1)
-        advantages = self.advantage_net(inputs).squeeze(-1)  # (m + n, N)
-        values = self.value_net(latent_vf).squeeze(-1)  # (N,)
-        q_tilde = values + advantages[:n_actions] - advantages[n_actions:].mean(dim=0)
-        return q_tilde, values
+            return self.distribution.statistics(average.action_net(average.policy_net(features)), average.log_std)
 
     # ------------------------------------------------------------------ acting
 
@@ -479,12 +266,9 @@ class ACERPolicy(BasePolicy):
         :return: actions (Box: in ``[-1, 1]`` space, not clipped) and behaviour statistics
         """
         features = self.extract_features(obs, self.features_extractor)
-        stats = self._statistics(self.action_net(self.mlp_extractor.forward_actor(features)), self.log_std)
-        if deterministic:
-            actions = stats.argmax(dim=-1) if self.is_discrete else self.mean_log_std(stats)[0]
-        else:
-            actions = self.sample(stats)
-        return actions, self.behaviour_statistics(stats)
+        stats = self.distribution.statistics(self.action_net(self.mlp_extractor.forward_actor(features)))
+        actions = self.distribution.mode(stats) if deterministic else self.distribution.sample(stats)
+        return actions, self.distribution.behaviour_statistics(stats)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         actions, _ = self.act(observation, deterministic)
@@ -540,18 +324,6 @@ def _check_net_arch(net_arch: Any) -> None:
             f"net_arch must be a list of layer sizes (shared by pi and vf), e.g. [64, 64], or dict(pi=[64, 64], vf=[64, 64]), "
             f"got {net_arch!r}"
         )
-
-
-def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
-    """
-    Diagonal Gaussian log-density, summed over the last dimension.
-
-    :param actions: ``(..., d)``
-    :param mean: ``(..., d)``
-    :param log_std: ``(..., d)``
-    :return: ``(...)``
-    """
-    return (-0.5 * ((actions - mean) * th.exp(-log_std)) ** 2 - log_std - _LOG_SQRT_2PI).sum(dim=-1)
 
 
 class ACERCnnPolicy(ACERPolicy):

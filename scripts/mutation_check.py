@@ -54,7 +54,7 @@ MUTANTS = [
     Mutant(
         "M03",
         "sb3_acer/acer.py",
-        "traces = retrace_traces(log_ratio, policy.action_dim).view(n_steps, n_seg)",
+        "traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)",
         "traces = retrace_traces(log_ratio).view(n_steps, n_seg)",
         "continuous traces without the 1/d root",
     ),
@@ -75,8 +75,8 @@ MUTANTS = [
     Mutant(
         "M06",
         "sb3_acer/acer.py",
-        "k = self.policy.kl_gradient(average_stats, phi)",
-        "k = self.policy.kl_gradient(phi, average_stats)",
+        "k = distribution.kl_gradient(average_stats, phi)",
+        "k = distribution.kl_gradient(phi, average_stats)",
         "KL arguments swapped in k",
     ),
     Mutant(
@@ -96,7 +96,7 @@ MUTANTS = [
     Mutant(
         "M09",
         "sb3_acer/acer.py",
-        "g = surrogate_grad + self.ent_coef * self.policy.entropy_gradient(phi)",
+        "g = surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)",
         "g = surrogate_grad",
         "the entropy term does not reach g",
     ),
@@ -131,15 +131,15 @@ MUTANTS = [
     Mutant(
         "M14",
         "sb3_acer/acer.py",
-        "policy.behaviour_log_prob(behaviour_stats, sampled),",
+        "distribution.behaviour_log_prob(behaviour_stats, sampled),",
         "log_prob_sampled,",
         "eq. 16: rho' of the sampled action taken as 1",
     ),
     Mutant(
         "M15",
         "sb3_acer/acer.py",
-        "next_values = th.cat([values[1:], extra_values[:n_seg].unsqueeze(0)], dim=0)",
-        "next_values = th.cat([values[:-1], extra_values[:n_seg].unsqueeze(0)], dim=0)",
+        "next_values = th.cat([values[1:], bootstrap_values.unsqueeze(0)], dim=0)",
+        "next_values = th.cat([values[:-1], bootstrap_values.unsqueeze(0)], dim=0)",
         "V(x_{t+1}) off by one step",
     ),
     Mutant(
@@ -159,10 +159,10 @@ MUTANTS = [
     Mutant(
         "M18",
         "sb3_acer/acer.py",
-        "kl = self.policy.kl_from_average(average_stats, phi)\n        if self.trust_region:\n"
-        "            k = self.policy.kl_gradient(average_stats, phi)",
-        "kl = self.policy.kl_from_average(average_stats, phi)\n        if self.trust_region:\n"
-        "            k = self.policy.kl_gradient(stats_all[:n_rows].detach(), phi)",
+        "kl = distribution.kl(average_stats, phi)\n        if self.trust_region:\n"
+        "            k = distribution.kl_gradient(average_stats, phi)",
+        "kl = distribution.kl(average_stats, phi)\n        if self.trust_region:\n"
+        "            k = distribution.kl_gradient(stats_all[:n_rows].detach(), phi)",
         "k taken against the online policy itself instead of the average network",
     ),
     Mutant(
@@ -223,17 +223,17 @@ MUTANTS = [
         "correction_weight = th.clamp(1.0 - ratio_sampled / truncation_clip, min=0.0)",
         "eq. 16: [1 - c / rho']_+ inverted",
     ),
-    # ---------------------------------------------------------------- policies.py
+    # ---------------------------------------------------------------- policies.py, critics.py, distributions.py
     Mutant(
         "M26",
-        "sb3_acer/policies.py",
+        "sb3_acer/critics.py",
         "q_tilde = values + advantages[:n_actions] - advantages[n_actions:].mean(dim=0)",
         "q_tilde = values + advantages[:n_actions]",
         "stochastic dueling network: the sampled mean of A not subtracted",
     ),
     Mutant(
         "M27",
-        "sb3_acer/policies.py",
+        "sb3_acer/distributions.py",
         "mean_grad = (mean - mean_avg) * inv_var",
         "mean_grad = (mean_avg - mean) * inv_var",
         "Gaussian k: wrong sign w.r.t. the mean",
@@ -247,14 +247,14 @@ MUTANTS = [
     ),
     Mutant(
         "M29",
-        "sb3_acer/policies.py",
+        "sb3_acer/distributions.py",
         "return -probs * (log_probs + entropy)",
         "return probs * (log_probs + entropy)",
         "entropy gradient with the wrong sign",
     ),
     Mutant(
         "M30",
-        "sb3_acer/policies.py",
+        "sb3_acer/critics.py",
         "all_actions = th.cat([actions, samples], dim=0).clamp(-1.0, 1.0)",
         "all_actions = th.cat([actions, samples], dim=0)",
         "the critic sees the unclipped action",

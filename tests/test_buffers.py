@@ -234,7 +234,7 @@ def _values(model: ACER, obs: np.ndarray | th.Tensor) -> th.Tensor:
     obs_tensor = th.as_tensor(np.asarray(obs, dtype=np.float32))
     with th.no_grad():
         stats, latent = model.policy.statistics(obs_tensor)
-        return model.policy.state_values(stats, latent)
+        return model.policy.critic.values(stats, latent)
 
 
 def check_next_values(model: ACER, batch: TrajectorySamples) -> th.Tensor:
@@ -243,8 +243,8 @@ def check_next_values(model: ACER, batch: TrajectorySamples) -> th.Tensor:
     n_rows = n_steps * n_seg
     with th.no_grad():
         stats_all, latent_all = model.policy.statistics(batch.observations)
-        values_all = model.policy.state_values(stats_all, latent_all)
-        next_values = model._next_values(values_all[:n_rows].view(n_steps, n_seg), values_all[n_rows:], batch)
+        values_all = model.policy.critic.values(stats_all, latent_all)
+        next_values = model._next_values(values_all, batch)
     steps = batch.observations[:n_rows].cpu().numpy()
     following = steps + np.array([1, 1, 0], dtype=np.float32)  # [c, s, i] -> [c + 1, s + 1, i]
     expected = _values(model, following).view(n_steps, n_seg) * (1.0 - batch.terminated)
@@ -313,7 +313,7 @@ class BehaviourCheck(BaseCallback):
         obs = th.as_tensor(buffer.observations[rows].reshape(-1, 3))
         with th.no_grad():
             stats, _ = model.policy.statistics(obs)
-            expected = model.policy.behaviour_statistics(stats).cpu().numpy()
+            expected = model.policy.distribution.behaviour_statistics(stats).cpu().numpy()
         np.testing.assert_allclose(buffer.behaviour_stats[rows].reshape(expected.shape), expected, rtol=1e-5, atol=1e-6)
         self.param_snapshots.append(th.nn.utils.parameters_to_vector(model.policy.action_net.parameters()).clone())
         self.checked += 1

@@ -9,7 +9,8 @@ import torch as th
 from gymnasium import spaces
 from torch.nn import functional as F
 
-from sb3_acer.policies import LOG_STD_MAX, LOG_STD_MIN, ACERPolicy
+from sb3_acer.distributions import LOG_STD_MAX, LOG_STD_MIN
+from sb3_acer.policies import ACERPolicy
 from sb3_acer.surrogates import discrete_policy_gradient, discrete_policy_surrogate
 
 
@@ -89,7 +90,9 @@ def test_entropy_gradient_matches_autograd(case: dict) -> None:
     policy = _policy(**case).double()
     for seed in range(3):
         stats = _stats(policy, 32, seed)
-        th.testing.assert_close(policy.entropy_gradient(stats), _autograd(policy.entropy, stats), rtol=1e-10, atol=1e-12)
+        th.testing.assert_close(
+            policy.distribution.entropy_gradient(stats), _autograd(policy.distribution.entropy, stats), rtol=1e-10, atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -98,10 +101,10 @@ def test_kl_gradient_matches_autograd(case: dict) -> None:
     policy = _policy(**case).double()
     for seed in range(3):
         stats, average_stats = _stats(policy, 32, seed), _stats(policy, 32, seed + 100)
-        expected = _autograd(lambda phi, avg=average_stats: policy.kl_from_average(avg, phi), stats)
-        th.testing.assert_close(policy.kl_gradient(average_stats, stats), expected, rtol=1e-10, atol=1e-12)
+        expected = _autograd(lambda phi, avg=average_stats: policy.distribution.kl(avg, phi), stats)
+        th.testing.assert_close(policy.distribution.kl_gradient(average_stats, stats), expected, rtol=1e-10, atol=1e-12)
         # at phi = phi_avg the KL is minimal: k = 0 (where the log-std is not clamped)
-        same = policy.kl_gradient(stats, stats)
+        same = policy.distribution.kl_gradient(stats, stats)
         if policy.is_discrete or not policy.learn_std:
             th.testing.assert_close(same, th.zeros_like(same), rtol=0, atol=1e-12)
 
@@ -114,7 +117,7 @@ def test_discrete_sample_draws_what_categorical_draws() -> None:
         th.manual_seed(3)
         expected = th.distributions.Categorical(logits=stats).sample(th.Size([] if shape is None else [shape]))
         th.manual_seed(3)
-        th.testing.assert_close(policy.sample(stats, shape), expected, rtol=0, atol=0)
+        th.testing.assert_close(policy.distribution.sample(stats, shape), expected, rtol=0, atol=0)
 
 
 def test_update_clip_grad_norm_matches_torch() -> None:

@@ -23,8 +23,8 @@ def test_discrete_kl_and_entropy_match_torch_distributions() -> None:
     stats, average = th.randn(32, 4) * 3, th.randn(32, 4) * 3
     stats[0] = th.tensor([40.0, -40.0, 0.0, 0.0])
     expected_kl = kl_divergence(Categorical(logits=average), Categorical(logits=stats))
-    th.testing.assert_close(policy.kl_from_average(average, stats), expected_kl, rtol=1e-5, atol=1e-5)
-    th.testing.assert_close(policy.entropy(stats), Categorical(logits=stats).entropy(), rtol=1e-5, atol=1e-6)
+    th.testing.assert_close(policy.distribution.kl(average, stats), expected_kl, rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(policy.distribution.entropy(stats), Categorical(logits=stats).entropy(), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("learn_std", [True, False])
@@ -38,12 +38,14 @@ def test_gaussian_kl_entropy_and_log_prob_match_torch_distributions(learn_std: b
     stats = th.cat([mean, log_std], -1) if learn_std else mean
     average = th.cat([mean_avg, log_std_avg], -1) if learn_std else mean_avg
     pi, pi_avg = Normal(mean, log_std.exp()), Normal(mean_avg, log_std_avg.exp())
-    th.testing.assert_close(policy.kl_from_average(average, stats), kl_divergence(pi_avg, pi).sum(-1), rtol=1e-5, atol=1e-5)
-    th.testing.assert_close(policy.entropy(stats), pi.entropy().sum(-1), rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(policy.distribution.kl(average, stats), kl_divergence(pi_avg, pi).sum(-1), rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(policy.distribution.entropy(stats), pi.entropy().sum(-1), rtol=1e-5, atol=1e-5)
     actions = th.randn(n, d) * 2
-    th.testing.assert_close(policy.log_prob(stats, actions), pi.log_prob(actions).sum(-1), rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(policy.distribution.log_prob(stats, actions), pi.log_prob(actions).sum(-1), rtol=1e-5, atol=1e-5)
     behaviour = th.cat([mean, log_std], -1)
-    th.testing.assert_close(policy.behaviour_log_prob(behaviour, actions), pi.log_prob(actions).sum(-1), rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(
+        policy.distribution.behaviour_log_prob(behaviour, actions), pi.log_prob(actions).sum(-1), rtol=1e-5, atol=1e-5
+    )
 
 
 @pytest.mark.parametrize("n_samples", [1, 5])
@@ -59,12 +61,13 @@ def test_stochastic_dueling_network_expectation(n_samples: int) -> None:
     with th.no_grad():
         stats, latent = policy.statistics(obs)
         action = th.tensor([[0.3, -1.4]])  # out of bounds on the second dim: A sees it clipped
-        q_tilde, values = policy.dueling_q_values(stats, latent, action.expand(rows, 2)[None], n_samples)
-        value = policy.value_net(latent[:1]).squeeze()
-        advantage = policy.advantage_net(th.cat([latent[:1], action.clamp(-1, 1)], -1)).squeeze()
-        mean, log_std = policy.mean_log_std(stats[:1])
+        samples = policy.distribution.sample(stats, n_samples)
+        q_tilde, values = policy.critic(latent, action.expand(rows, 2)[None], samples)
+        value = policy.critic.value_net(latent[:1]).squeeze()
+        advantage = policy.critic.advantage_net(th.cat([latent[:1], action.clamp(-1, 1)], -1)).squeeze()
+        mean, log_std = policy.distribution.mean_log_std(stats[:1])
         u = Normal(mean, log_std.exp()).sample((rows,)).squeeze(1).clamp(-1, 1)
-        mean_advantage = policy.advantage_net(th.cat([latent[:1].expand(rows, -1), u], -1)).mean()
+        mean_advantage = policy.critic.advantage_net(th.cat([latent[:1].expand(rows, -1), u], -1)).mean()
     th.testing.assert_close(values, value.expand(rows))
     expected = value + advantage - mean_advantage
     spread = q_tilde[0].std() / rows**0.5

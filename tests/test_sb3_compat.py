@@ -15,7 +15,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.envs import FakeImageEnv, IdentityEnvMultiBinary, IdentityEnvMultiDiscrete, SimpleMultiObsEnv
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_acer import ACER
 from sb3_acer.acer import DIAGNOSTICS
@@ -406,7 +406,8 @@ def test_matrix_box_actions(dtype: type) -> None:
     assert single.dtype == dtype and single.shape == (2, 2) and env.action_space.contains(single)
     # deterministic actions are the Gaussian mean, clipped to [-1, 1] and rescaled to the bounds
     with th.no_grad():
-        mean = model.policy.mean_log_std(model.policy.statistics(th.as_tensor(obs))[0])[0].numpy().reshape(16, 2, 2)
+        stats = model.policy.statistics(th.as_tensor(obs))[0]
+        mean = model.policy.distribution.mean_log_std(stats)[0].numpy().reshape(16, 2, 2)
     expected = MatrixActionEnv.low + 0.5 * (np.clip(mean, -1.0, 1.0) + 1.0) * (MatrixActionEnv.high - MatrixActionEnv.low)
     np.testing.assert_allclose(action, expected, rtol=1e-5, atol=1e-5)
     stochastic, _ = model.predict(np.repeat(obs[:1], 200, axis=0))
@@ -444,28 +445,18 @@ def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
     assert repr(value) in str(error.value) or str(value) in str(error.value)
 
 
-class BadRewardWrapper(gym.Wrapper):
-    """Returns a non-finite reward from step ``after`` on."""
-
-    def __init__(self, env: gym.Env, value: float, after: int) -> None:
-        super().__init__(env)
-        self.value, self.after, self.steps = value, after, 0
-
-    def step(self, action: Any) -> Any:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self.steps += 1
-        return obs, (self.value if self.steps > self.after else reward), terminated, truncated, info
-
-
 @pytest.mark.parametrize("env_id", ENV_IDS)
 @pytest.mark.parametrize("value", [np.nan, np.inf])
 def test_non_finite_loss_stops_training(env_id: str, value: float) -> None:
-    env = DummyVecEnv([lambda: BadRewardWrapper(gym.make(env_id), value, after=22)])
-    model = ACER("MlpPolicy", env, seed=0, **dict(FAST, replay_start=0))
+    model = ACER("MlpPolicy", env_id, seed=0, **dict(FAST, replay_start=0))
+    model.learn(25)
+    n_updates = model._n_updates
+    assert n_updates >= 4  # the first updates, on finite rewards, went through
+    # a non-finite reward that got into the replay by another route than the env (the env's are refused at add())
+    model.replay_buffer.rewards[model.replay_buffer.newest] = value
     with pytest.raises(ValueError, match="non-finite") as error:
-        model.learn(200)
+        model.train(gradient_steps=1, batch_size=model.batch_size)
     assert re.search(r"q_loss|q_ret", str(error.value)), str(error.value)
-    assert model._n_updates >= 4  # the first updates, on finite rewards, went through
     assert all(th.isfinite(p).all() for p in model.policy.parameters())  # includes the average network
     for state in model.policy.optimizer.state.values():
         assert all(th.isfinite(v).all() for v in state.values())

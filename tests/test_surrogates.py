@@ -10,7 +10,7 @@ import pytest
 import torch as th
 from torch.nn import functional as F
 
-from sb3_acer.policies import gaussian_log_prob
+from sb3_acer.distributions import gaussian_log_prob
 from sb3_acer.surrogates import continuous_policy_surrogate, discrete_policy_surrogate
 
 # ---------------------------------------------------------------------------------------------------- discrete (eq. 9)

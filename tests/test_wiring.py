@@ -93,7 +93,8 @@ class Recorder:
         self.samples: list[tuple[th.Tensor, int | None, th.Tensor]] = []
         policy, buffer = model.policy, model.replay_buffer
         names = {param: name for name, param in policy.named_parameters()}
-        update, latest, sample, step, draw = model._update, buffer.latest, buffer.sample, policy.optimizer.step, policy.sample
+        update, latest, sample = model._update, buffer.latest, buffer.sample
+        step, draw = policy.optimizer.step, policy.distribution.sample
 
         def spy_update(batch: TrajectorySamples) -> Any:
             self.batches.append(batch)
@@ -127,7 +128,7 @@ class Recorder:
         monkeypatch.setattr(buffer, "latest", spy_latest)
         monkeypatch.setattr(buffer, "sample", spy_sample)
         monkeypatch.setattr(policy.optimizer, "step", spy_step)
-        monkeypatch.setattr(policy, "sample", spy_draw)
+        monkeypatch.setattr(policy.distribution, "sample", spy_draw)
 
 
 # ---------------------------------------------------------------------------------------------- the reference
@@ -209,7 +210,7 @@ def reference_gradients(
 
     if isinstance(model.action_space, spaces.Discrete):
         logits = out[:n_rows]
-        q_all = policy.q_net(latent_vf)
+        q_all = policy.critic.q_net(latent_vf)
         values_all = (F.softmax(out, dim=-1) * q_all).sum(-1).detach()
         actions = batch.actions.reshape(n_rows)
         log_mu = batch.behaviour_stats.reshape(n_rows, -1)
@@ -271,9 +272,9 @@ def reference_gradients(
         sampled, u = sampled.double(), u.double()
 
         def advantage(a: th.Tensor) -> th.Tensor:
-            return policy.advantage_net(th.cat([latent_vf[:n_rows], a.clamp(-1.0, 1.0)], dim=-1)).squeeze(-1)
+            return policy.critic.advantage_net(th.cat([latent_vf[:n_rows], a.clamp(-1.0, 1.0)], dim=-1)).squeeze(-1)
 
-        values_all = policy.value_net(latent_vf).squeeze(-1)
+        values_all = policy.critic.value_net(latent_vf).squeeze(-1)
         v = values_all[:n_rows]
         mean_u = th.stack([advantage(u[i]) for i in range(u.shape[0])]).mean(0)
         q_tilde_taken = v + advantage(actions) - mean_u
@@ -407,7 +408,7 @@ def test_the_trust_region_binds_and_shrinks_the_kl(monkeypatch: pytest.MonkeyPat
         obs = batch.observations[:n_rows]
         with th.no_grad():
             stats, _ = model.policy.statistics(obs)
-            kl = model.policy.kl_from_average(model.policy.average_statistics(obs), stats)
+            kl = model.policy.distribution.kl(model.policy.average_statistics(obs), stats)
         results[trust_region] = (kl.mean().item(), calls)
     (kl_with, calls), (kl_without, no_calls) = results[True], results[False]
     assert len(calls) == 1 and not no_calls  # trust_region=False never projects
