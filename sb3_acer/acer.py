@@ -4,6 +4,7 @@ import io
 import json
 import pathlib
 import pickle
+import warnings
 import zipfile
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
@@ -28,10 +29,9 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_acer.buffers import TrajectoryReplayBuffer, TrajectorySamples, check_replay_buffer
+from sb3_acer.buffers import TrajectoryReplayBuffer, TrajectorySamples, check_replay_buffer, select_replay_buffer
 from sb3_acer.critics import QCritic, StochasticDuelingCritic
 from sb3_acer.distributions import DiagGaussian
-from sb3_acer.frame_stack import select_replay_buffer
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
 from sb3_acer.targets import importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
@@ -239,26 +239,19 @@ class ACER(OffPolicyAlgorithm):
                 f"buffer_size={self.buffer_size} holds {self.buffer_size // self.n_envs} steps per env, "
                 f"fewer than n_steps={self.n_steps}"
             )
-        self._setup_lr_schedule()
-        self.set_random_seed(self.seed)
-        # by default from the observations (frame stacks: one frame per step); the kwargs are saved with the model
+        # by default from the observations (frame stacks: one frame per step); the kwargs are saved with the model.
+        # Chosen before SB3's _setup_model, which would otherwise pick its (n-step) ReplayBuffer.
         self.replay_buffer_class, self.replay_buffer_kwargs = select_replay_buffer(
             self.replay_buffer_class, self.replay_buffer_kwargs, self.env, self.observation_space
         )
         if not issubclass(self.replay_buffer_class, TrajectoryReplayBuffer):
             raise ValueError(f"ACER needs a TrajectoryReplayBuffer, got replay_buffer_class={self.replay_buffer_class}")
-        if self.replay_buffer is None:
-            self.replay_buffer = self.replay_buffer_class(
-                self.buffer_size,
-                self.observation_space,
-                self.action_space,
-                device=self.device,
-                n_envs=self.n_envs,
-                **self.replay_buffer_kwargs,
-            )
-        self.policy = self.policy_class(  # type: ignore[assignment]
-            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
-        ).to(self.device)
+        with warnings.catch_warnings():
+            # SB3 (2.x) reads ``self.n_steps`` as its n-step return horizon and warns that it is ignored with a custom
+            # buffer class; here ``n_steps`` is ACER's trajectory length, which the trajectory buffer does not take
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom `replay_buffer_class`")
+            # learning-rate schedule, seeding, the replay buffer and the policy, on its device
+            super()._setup_model()
         #: the action-space specific terms of an update (Algorithm 2 or 3), chosen once
         self._terms = self._discrete_terms if isinstance(self.action_space, spaces.Discrete) else self._continuous_terms
         # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds

@@ -23,7 +23,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 Obs = np.ndarray | dict[str, np.ndarray]
 TensorObs = th.Tensor | dict[str, th.Tensor]
@@ -450,3 +450,50 @@ class DictTrajectoryReplayBuffer(TrajectoryReplayBuffer):
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(f"DictTrajectoryReplayBuffer needs a Dict observation space, got {observation_space}")
         super().__init__(buffer_size, observation_space, *args, **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------- choosing the buffer
+
+
+def select_replay_buffer(
+    replay_buffer_class: type[ReplayBuffer] | None,
+    replay_buffer_kwargs: dict[str, Any],
+    env: VecEnv | None,
+    observation_space: spaces.Space,
+) -> tuple[type[ReplayBuffer], dict[str, Any]]:
+    """
+    ACER's replay buffer class and its keyword arguments.
+
+    Without a class: :class:`~sb3_acer.frame_stack.FrameStackTrajectoryReplayBuffer` when ``env`` is wrapped in
+    ``VecFrameStack`` (with ``n_stack`` and ``stack_axis`` read from it), else ``DictTrajectoryReplayBuffer`` for Dict
+    observations and ``TrajectoryReplayBuffer`` for the others. A ``FrameStackTrajectoryReplayBuffer`` class given
+    without ``n_stack`` or ``stack_axis`` gets them from ``env``. The returned keyword arguments are to be saved with
+    the model.
+
+    :param replay_buffer_class: the class the user gave, or None (a class that is not a ``TrajectoryReplayBuffer`` is
+        returned as it is, for the caller to refuse)
+    :param replay_buffer_kwargs: the keyword arguments the user gave (not modified)
+    :param env: the algorithm's env (None when loading without one)
+    :param observation_space: the algorithm's observation space
+    :return: the class and keyword arguments
+    """
+    # the frame-stack buffer builds on this module's classes, hence the import here rather than at the top
+    from sb3_acer.frame_stack import FrameStackTrajectoryReplayBuffer, frame_stack_layout
+
+    kwargs = dict(replay_buffer_kwargs)
+    if replay_buffer_class is None:
+        layout = frame_stack_layout(env, observation_space)
+        if layout is not None:
+            return FrameStackTrajectoryReplayBuffer, {**layout, **kwargs}
+        dict_obs = isinstance(observation_space, spaces.Dict)
+        return (DictTrajectoryReplayBuffer if dict_obs else TrajectoryReplayBuffer), kwargs
+    if isinstance(replay_buffer_class, type) and issubclass(replay_buffer_class, FrameStackTrajectoryReplayBuffer):
+        if "n_stack" not in kwargs or "stack_axis" not in kwargs:
+            layout = frame_stack_layout(env, observation_space)
+            if layout is None and "n_stack" not in kwargs:
+                raise ValueError(
+                    f"{replay_buffer_class.__name__} needs n_stack (and stack_axis) in replay_buffer_kwargs: "
+                    "they could not be read from the env (not wrapped in VecFrameStack)"
+                )
+            kwargs = {**(layout or {}), **kwargs}
+    return replay_buffer_class, kwargs

@@ -19,8 +19,8 @@ segment can still be sampled, the oldest row included. The terminal observations
 and the observation after the newest step (``n_envs`` of them) stay full stacks.
 
 :func:`frame_stack_layout` reads ``n_stack`` and the stacked axis of an env from its ``VecFrameStack``,
-following a ``VecTransposeImage`` applied after it (which moves a last stacked axis first), and
-:func:`select_replay_buffer` is ACER's choice of buffer class.
+following a ``VecTransposeImage`` applied after it (which moves a last stacked axis first), for
+:func:`sb3_acer.buffers.select_replay_buffer`, ACER's choice of buffer class.
 """
 
 import warnings
@@ -30,10 +30,9 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStack, VecTransposeImage, unwrap_vec_wrapper
 
-from sb3_acer.buffers import DictTrajectoryReplayBuffer, Obs, TrajectoryReplayBuffer, _map_obs
+from sb3_acer.buffers import Obs, TrajectoryReplayBuffer, _map_obs
 
 StackAxis = str | Mapping[str, str]
 
@@ -347,43 +346,3 @@ def frame_stack_layout(env: VecEnv | None, observation_space: spaces.Space) -> d
         names[key] = "last" if axis == ndim - 1 else "first"
     stack_axis = names if isinstance(observation_space, spaces.Dict) else names[""]
     return {"n_stack": stacked.n_stack, "stack_axis": stack_axis}
-
-
-def select_replay_buffer(
-    replay_buffer_class: type[ReplayBuffer] | None,
-    replay_buffer_kwargs: dict[str, Any],
-    env: VecEnv | None,
-    observation_space: spaces.Space,
-) -> tuple[type[ReplayBuffer], dict[str, Any]]:
-    """
-    ACER's replay buffer class and its keyword arguments.
-
-    Without a class: :class:`FrameStackTrajectoryReplayBuffer` when ``env`` is wrapped in ``VecFrameStack`` (with
-    ``n_stack`` and ``stack_axis`` read from it), else ``DictTrajectoryReplayBuffer`` for Dict observations and
-    ``TrajectoryReplayBuffer`` for the others. A ``FrameStackTrajectoryReplayBuffer`` class given without ``n_stack``
-    or ``stack_axis`` gets them from ``env``. The returned keyword arguments are to be saved with the model.
-
-    :param replay_buffer_class: the class the user gave, or None (a class that is not a ``TrajectoryReplayBuffer`` is
-        returned as it is, for the caller to refuse)
-    :param replay_buffer_kwargs: the keyword arguments the user gave (not modified)
-    :param env: the algorithm's env (None when loading without one)
-    :param observation_space: the algorithm's observation space
-    :return: the class and keyword arguments
-    """
-    kwargs = dict(replay_buffer_kwargs)
-    if replay_buffer_class is None:
-        layout = frame_stack_layout(env, observation_space)
-        if layout is not None:
-            return FrameStackTrajectoryReplayBuffer, {**layout, **kwargs}
-        dict_obs = isinstance(observation_space, spaces.Dict)
-        return (DictTrajectoryReplayBuffer if dict_obs else TrajectoryReplayBuffer), kwargs
-    if isinstance(replay_buffer_class, type) and issubclass(replay_buffer_class, FrameStackTrajectoryReplayBuffer):
-        if "n_stack" not in kwargs or "stack_axis" not in kwargs:
-            layout = frame_stack_layout(env, observation_space)
-            if layout is None and "n_stack" not in kwargs:
-                raise ValueError(
-                    f"{replay_buffer_class.__name__} needs n_stack (and stack_axis) in replay_buffer_kwargs: "
-                    "they could not be read from the env (not wrapped in VecFrameStack)"
-                )
-            kwargs = {**(layout or {}), **kwargs}
-    return replay_buffer_class, kwargs

@@ -4,6 +4,7 @@ and env data that is not finite.
 """
 
 import pickle
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -198,3 +199,14 @@ def test_load_damaged_model_zip_raises_naming_the_file(tmp_path: Path) -> None:
         ACER.load(tmp_path / "flipped.zip")
     loaded = ACER.load(tmp_path / "model.zip")  # the intact file still loads
     assert loaded.n_steps == model.n_steps
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v1"])
+def test_no_warning_from_sb3_setup(env_id: str, tmp_path: Path) -> None:
+    """ACER's n_steps is not SB3's n-step horizon: building, saving and loading a model warns about nothing."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model = ACER("MlpPolicy", env_id, seed=0, n_steps=20, buffer_size=400, policy_kwargs=TINY)
+        model.save(tmp_path / "model")
+        loaded = ACER.load(tmp_path / "model", env=make_vec_env(env_id, n_envs=1))
+    assert type(loaded.replay_buffer).__name__ == "TrajectoryReplayBuffer" and loaded.train_freq.frequency == 20
