@@ -18,7 +18,7 @@
 
 # Tuned (3 seeds, 60k-100k steps, sweep of learning_rate / replay_ratio / buffer_size / batch_size / ent_coef):
 # mean training return (last 10 episodes) >= 475 at 17.5k / 23.0k / 32.1k steps, final evaluation 500 / 500 / 500
-# at 100k steps. See the README's benchmark table for the run against PPO and A2C.
+# at 100k steps. See docs/benchmarks/README.md for the run against PPO and A2C (same command).
 CartPole-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
@@ -96,10 +96,10 @@ atari:
 
 # ---------------------------------------------------------------- continuous actions (Box)
 
-# Tuned (lightly: the DESIGN.md quick-trial setting, measured; only a fixed std of 0.3 was also tried,
-# 1 seed, eval -89): 50k steps, 3 seeds, scripts/benchmark.py: final evaluation -136.1 +- 33.1
+# Tuned (lightly: a few quick trials of replay_ratio and n_steps, measured; only a fixed std of 0.3 was also
+# tried, 1 seed, eval -89): 50k steps, 3 seeds, scripts/benchmark.py: final evaluation -137.3 +- 33.1
 # (PPO -150.9 +- 32.2, A2C -1101.2 +- 87.1, zoo-tuned, same command); mean of the last 10 training
-# returns >= -250 at 10k steps (median; PPO 40.8k). learn_std True, log_std_init 0, net [64, 64].
+# returns >= -250 at 12.8k steps (median; PPO 40.8k). learn_std True, log_std_init 0, net [64, 64].
 Pendulum-v1:
   n_envs: 2
   n_timesteps: !!float 5e4
