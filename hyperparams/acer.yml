@@ -96,7 +96,8 @@ atari:
 
 # ---------------------------------------------------------------- continuous actions (Box)
 
-# Tuned (lightly: a few quick trials of replay_ratio and n_steps, measured; only a fixed std of 0.3 was also
+# Tuned (lightly: quick trials found 2 envs, n_steps 5, replay 8, batch 16, gamma 0.95 far better than the
+# paper-style defaults, which stayed near -1100; only a fixed std of 0.3 was also
 # tried, 1 seed, eval -89): 50k steps, 3 seeds, scripts/benchmark.py: final evaluation -137.3 +- 33.1
 # (PPO -150.9 +- 32.2, A2C -1101.2 +- 87.1, zoo-tuned, same command); mean of the last 10 training
 # returns >= -250 at 12.8k steps (median; PPO 40.8k). learn_std True, log_std_init 0, net [64, 64].
