@@ -36,6 +36,7 @@ from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
 from sb3_acer.targets import importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
 from sb3_acer.trust_region import trust_region_projection
+from sb3_acer.utils import check_arguments, clip_grad_norm_, explained_variance
 
 SelfACER = TypeVar("SelfACER", bound="ACER")
 
@@ -66,30 +67,6 @@ class UpdateTerms(NamedTuple):
     ratio: th.Tensor  # rho_t, (N,)
 
 
-def _clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> th.Tensor:
-    """
-    ``th.nn.utils.clip_grad_norm_`` (2-norm) for the parameters of one module, on one device: one kernel for
-    the norms and one for the scaling (``clip_grad_norm_`` groups by device and dtype and copies each norm).
-
-    :param parameters: parameters, their gradients are scaled in place
-    :param max_norm: maximum 2-norm of all the gradients together
-    :return: the 2-norm before clipping
-    """
-    grads = [param.grad for param in parameters if param.grad is not None]
-    if not grads:
-        return th.zeros((), device=parameters[0].device if parameters else None)
-    with th.no_grad():
-        total_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads)))
-        th._foreach_mul_(grads, th.clamp(max_norm / (total_norm + 1e-6), max=1.0))
-    return total_norm
-
-
-def _explained_variance(prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
-    """``1 - Var[target - prediction] / Var[target]`` (NaN-free: 0 where the target is constant)."""
-    target_var = target.var(unbiased=False)
-    return th.where(target_var > 0, 1.0 - (target - prediction).var(unbiased=False) / target_var.clamp_min(1e-12), 0.0)
-
-
 class ACER(OffPolicyAlgorithm):
     """
     Actor-Critic with Experience Replay (ACER), for ``Discrete`` and ``Box`` action spaces.
@@ -100,6 +77,18 @@ class ACER(OffPolicyAlgorithm):
     collected, then ``Poisson(replay_ratio)`` updates on ``batch_size`` segments sampled from the
     trajectory replay. Each update uses Retrace targets, truncated importance sampling with bias
     correction, the trust-region projection against an average policy network, and the critic loss.
+
+    Example (tiny settings; see ``hyperparams/acer.yml`` for tuned ones)::
+
+        >>> from sb3_acer import ACER
+        >>> model = ACER("MlpPolicy", "CartPole-v1", n_steps=5, replay_start=50, policy_kwargs=dict(net_arch=[16]), seed=0)
+        >>> model = model.learn(total_timesteps=200)
+        >>> model.num_timesteps, model.train_freq.frequency
+        (200, 5)
+        >>> obs = model.get_env().reset()
+        >>> action, _ = model.predict(obs, deterministic=True)
+        >>> action.shape
+        (1,)
 
     :param policy: The policy model (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``)
     :param env: The environment to learn from (if registered in Gym, can be str)
@@ -169,7 +158,7 @@ class ACER(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        _check_arguments(
+        check_arguments(
             n_steps=n_steps,
             batch_size=batch_size,
             replay_ratio=replay_ratio,
@@ -220,7 +209,7 @@ class ACER(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         # ``ACER.load(path, n_steps=k, ...)`` sets the overrides in ``__dict__`` after ``__init__``: check them again
-        _check_arguments(
+        check_arguments(
             n_steps=self.n_steps,
             batch_size=self.batch_size,
             replay_ratio=self.replay_ratio,
@@ -403,7 +392,7 @@ class ACER(OffPolicyAlgorithm):
         # into the network as a mean over the T * B states, and the critic's gradient
         self.policy.optimizer.zero_grad(set_to_none=True)
         th.autograd.backward([stats, self.q_coef * critic_loss], [-z / n_rows, None])
-        grad_norm = _clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
+        grad_norm = clip_grad_norm_(self.policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
         with th.no_grad():
             diagnostics = {
                 "policy_loss": -surrogate.truncated.mean(),
@@ -414,7 +403,7 @@ class ACER(OffPolicyAlgorithm):
                 "ratio_above_c": (ratio > self.truncation_clip).float().mean(),
                 "kl_to_average": kl.mean(),
                 "trust_region_adjustment": (g - z).norm(dim=-1).mean(),
-                "explained_variance": _explained_variance(q_taken.flatten(), q_ret.flatten()),
+                "explained_variance": explained_variance(q_taken.flatten(), q_ret.flatten()),
                 "grad_norm": grad_norm,
                 "q_ret": q_ret.mean(),
             }
@@ -588,48 +577,3 @@ class ACER(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
-
-
-def _check_arguments(
-    n_steps: int,
-    batch_size: int,
-    replay_ratio: float,
-    replay_start: int,
-    truncation_clip: float,
-    trust_region_delta: float,
-    average_decay: float,
-    n_sdn_samples: int,
-    action_noise: ActionNoise | None,
-    buffer_size: int,
-) -> None:
-    """Raise ``ValueError`` naming the first invalid ACER argument."""
-    checks = [
-        (isinstance(n_steps, (int, np.integer)) and n_steps >= 1, f"n_steps must be an integer >= 1, got {n_steps!r}"),
-        (
-            isinstance(batch_size, (int, np.integer)) and batch_size >= 1,
-            f"batch_size must be an integer >= 1, got {batch_size!r}",
-        ),
-        (np.isfinite(replay_ratio) and replay_ratio >= 0, f"replay_ratio must be >= 0, got {replay_ratio!r}"),
-        (replay_start >= 0, f"replay_start must be >= 0, got {replay_start!r}"),
-        (
-            isinstance(buffer_size, (int, np.integer)) and buffer_size >= 1,
-            f"buffer_size must be an integer >= 1, got {buffer_size!r}",
-        ),
-        (np.isfinite(truncation_clip) and truncation_clip >= 0, f"truncation_clip (c) must be >= 0, got {truncation_clip!r}"),
-        (
-            np.isfinite(trust_region_delta) and trust_region_delta > 0,
-            f"trust_region_delta must be > 0, got {trust_region_delta!r}",
-        ),
-        (0.0 <= average_decay <= 1.0, f"average_decay (alpha) must be in [0, 1], got {average_decay!r}"),
-        (
-            isinstance(n_sdn_samples, (int, np.integer)) and n_sdn_samples >= 1,
-            f"n_sdn_samples must be an integer >= 1, got {n_sdn_samples!r}",
-        ),
-        (
-            action_noise is None,
-            f"ACER acts with its stochastic policy (the recorded mu): action_noise must be None, got {action_noise!r}",
-        ),
-    ]
-    for ok, message in checks:
-        if not ok:
-            raise ValueError(message)

@@ -4,7 +4,7 @@ Mutation check of ACER's update wiring: plant single-line breakages, one at a ti
 Every mutant below is a change an adversary would make to the update (a swapped argument, a dropped term, a wrong
 detach, sign or index, an off-by-one in a segment). Each is applied to a copy of the package in a temporary folder,
 then ``tests/test_wiring.py`` runs on it and, if that passes, the whole fast suite: a mutant is *caught* when some
-test fails. The check fails (exit code 1) if any mutant survives, or if the suite does not pass unmutated.
+test fails. The check fails (exit code 1) if any mutant survives, and stops if the fast suite does not pass unmutated.
 
     python scripts/mutation_check.py                 # every mutant, report in docs/mutation_report.md
     python scripts/mutation_check.py --only M03 M07  # some of them
@@ -336,10 +336,10 @@ def main() -> int:
         ok, out = _run([sys.executable, "-c", "import sb3_acer; print(sb3_acer.__file__)"], work, 60)
         if not ok or not out.strip().startswith(str(work)):
             raise RuntimeError(f"the copy's sb3_acer is not the one imported: {out}")
-        ok, out = _run([*pytest, "tests/test_wiring.py"], work, 600)
-        if not ok:
+        ok, out = _run([*pytest, "tests", "-n", str(args.workers)], work, 1200)
+        if not ok:  # a mutant must be caught by the tests, not by a suite that already fails
             print(out)
-            raise RuntimeError("tests/test_wiring.py fails without any mutant")
+            raise RuntimeError(f"the fast suite fails without any mutant: {_first_failure(out)}")
         for mutant in mutants:
             target = work / mutant.path
             source = (ROOT / mutant.path).read_text()

@@ -122,7 +122,7 @@ def test_discrete_sample_draws_what_categorical_draws() -> None:
 
 def test_update_clip_grad_norm_matches_torch() -> None:
     """Reference: th.nn.utils.clip_grad_norm_ (the returned norm and the scaled gradients), clipping and not."""
-    from sb3_acer.acer import _clip_grad_norm_
+    from sb3_acer.utils import clip_grad_norm_
 
     gen = th.Generator().manual_seed(0)
     shapes = [(64, 4), (64,), (2, 64), (2,)]
@@ -132,6 +132,6 @@ def test_update_clip_grad_norm_matches_torch() -> None:
         theirs = [th.zeros(shape, requires_grad=True) for shape in shapes]
         for a, b, grad in zip(ours, theirs, grads):
             a.grad, b.grad = grad.clone(), grad.clone()
-        th.testing.assert_close(_clip_grad_norm_(ours, max_norm), th.nn.utils.clip_grad_norm_(theirs, max_norm))
+        th.testing.assert_close(clip_grad_norm_(ours, max_norm), th.nn.utils.clip_grad_norm_(theirs, max_norm))
         for a, b in zip(ours, theirs):
             th.testing.assert_close(a.grad, b.grad)

@@ -210,3 +210,13 @@ def test_no_warning_from_sb3_setup(env_id: str, tmp_path: Path) -> None:
         model.save(tmp_path / "model")
         loaded = ACER.load(tmp_path / "model", env=make_vec_env(env_id, n_envs=1))
     assert type(loaded.replay_buffer).__name__ == "TrajectoryReplayBuffer" and loaded.train_freq.frequency == 20
+
+
+def test_acer_docstring_example_runs() -> None:
+    """The example in ``ACER``'s docstring runs as a doctest and gives what it shows."""
+    import doctest
+
+    import sb3_acer.acer
+
+    result = doctest.testmod(sb3_acer.acer, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 5 and result.failed == 0, result
