@@ -13,20 +13,21 @@ Usage (from a script of your own)::
 
 or from the command line: ``python -m sb3_acer.zoo train --env CartPole-v1`` and
 ``python -m sb3_acer.zoo enjoy --env CartPole-v1 -f logs/``; the repository's ``scripts/train.py``
-and ``scripts/enjoy.py`` do the same.
+and ``scripts/enjoy.py`` do the same. :func:`experiment_manager` builds the zoo's experiment manager of
+a ``scripts/train.py`` command line without running it (``scripts/benchmark.py`` trains its models so).
 
-Tuning (``-optimize``) samples ``n_envs`` too: rl-zoo3's sampler interface receives ``n_envs``
-but cannot change it, so ``register_acer`` makes ``rl_zoo3.train`` use a subclass of its
-``ExperimentManager`` (changed for ``--algo acer`` only) that draws ``n_envs`` for each trial
-before the zoo creates the trial's envs.
-
-That manager also makes the zoo safe to run as many workers at once and to kill and resume (see
+:func:`register_acer` uses rl-zoo3's registries only. :func:`zoo_train` runs rl-zoo3's ``train()``
+with a subclass of its ``ExperimentManager`` (:func:`acer_experiment_manager_class`) that draws
+``n_envs`` for each tuning trial (rl-zoo3's sampler interface receives ``n_envs`` but cannot change
+it) and makes the zoo safe to run as many workers at once and to kill and resume (see
 ``docs/reliability.md``): before tuning with ``--storage``, :func:`prepare_study` creates the
 storage and the study once (workers that start together no longer race to create the schema);
 ``--save-freq`` checkpoints of ACER are written atomically, with the replay buffer (with
 ``--save-replay-buffer``) and the ``VecNormalize`` statistics (:class:`AtomicCheckpointCallback`);
 and ``-i`` given such a checkpoint loads its replay buffer and statistics and continues its
-``num_timesteps``.
+``num_timesteps``. :func:`zoo_enjoy` loads the agent with a replay buffer of one segment per env
+(:class:`EvaluationACER`). Where rl-zoo3 has no extension point for this, the workaround is one
+function written against rl-zoo3 2.9.2 (see :func:`rl_zoo3_assumptions_broken`).
 """
 
 from __future__ import annotations
@@ -34,18 +35,22 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import io
+import json
 import os
 import random
 import re
 import sys
 import threading
 import time
-import types
+import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 from stable_baselines3.common.callbacks import CheckpointCallback
+
+from sb3_acer.acer import ACER
 
 if TYPE_CHECKING:  # pragma: no cover
     import optuna
@@ -67,7 +72,7 @@ NET_ARCHS: dict[str, list[int]] = {
 #: Activation functions (names in ``torch.nn``), by the name the sampler draws
 ACTIVATION_FNS: dict[str, str] = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
 
-#: Numbers of parallel envs drawn for a trial when tuning with ``register_acer(sample_n_envs=True)``
+#: Numbers of parallel envs drawn for a trial when tuning through :func:`zoo_train` (see ``register_acer(sample_n_envs)``)
 N_ENVS_CHOICES: tuple[int, ...] = (1, 2, 4, 8, 16)
 
 #: Packages imported (when installed) if ``--env`` is not registered, as ``--gym-packages`` would
@@ -115,10 +120,10 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     replay ratio, replay capacity, truncation constant ``c``, trust-region radius ``delta``,
     average-network decay ``alpha``, entropy and Q coefficients, discount, network size and
     activation, and (Box actions, ``n_actions > 0``) the initial log-std. ``n_envs`` is drawn by the
-    experiment manager that ``register_acer`` installs (see :func:`suggest_n_envs`); here it is given.
+    experiment manager that :func:`zoo_train` runs (see :func:`suggest_n_envs`); here it is given.
 
     Sampled ``policy_kwargs`` are merged into the ``policy_kwargs`` of the YAML entry when the
-    manager installed by ``register_acer`` runs the trial (so ``learn_std``,
+    trial runs in the manager of :func:`zoo_train` (so ``learn_std``,
     ``advantage_net_arch``, an optimizer choice... are kept); with rl-zoo3's own manager they
     replace them.
 
@@ -521,6 +526,100 @@ def _load_checkpoint(manager: Any, hyperparams: dict[str, Any], env: VecEnv, rep
     return model
 
 
+# ---------------------------------------------------------------------------------- evaluation-only loading
+
+
+def _saved_data(path: str | Path | io.BufferedIOBase) -> dict[str, Any]:
+    """
+    The JSON ``data`` of a saved SB3 model (plain values only: no object is unpickled, no parameter is read).
+
+    :param path: the saved model (``.zip`` added where missing, as ``BaseAlgorithm.load`` does), or an open file
+    :return: the saved attributes; those stored as pickles are left as their serialized form
+    """
+    from stable_baselines3.common.save_util import open_path
+
+    def read(file: Any) -> dict[str, Any]:
+        with zipfile.ZipFile(file) as archive:
+            return dict(json.loads(archive.read("data").decode()))
+
+    if isinstance(path, (str, Path)):
+        with open_path(path, "r", verbose=0, suffix="zip") as file:
+            return read(file)
+    start = path.tell()
+    try:
+        return read(path)
+    finally:
+        path.seek(start)
+
+
+def evaluation_buffer_size(path: str | Path | io.BufferedIOBase, env: Any = None, n_steps: int | None = None) -> int:
+    """
+    The smallest replay capacity a saved ACER model accepts: one segment of ``n_steps`` steps per env.
+
+    :param path: the saved model
+    :param env: the env it is loaded with (None: the saved ``n_envs``)
+    :param n_steps: a load-time ``n_steps`` override (None: the saved one)
+    :return: ``n_envs * n_steps`` transitions (ACER's check: ``buffer_size // n_envs >= n_steps``)
+    """
+    data = _saved_data(path)
+    n_envs = int(getattr(env, "num_envs", 1)) if env is not None else int(data["n_envs"])
+    return n_envs * int(data["n_steps"] if n_steps is None else n_steps)
+
+
+class EvaluationACER(ACER):
+    """
+    ACER as an evaluation-only load needs it: ``load`` allocates the smallest replay buffer the model accepts.
+
+    A model loaded to be run (``enjoy``, videos, evaluation) never replays, but ``ACER.load`` allocates the replay
+    buffer the model was trained with (the ``atari`` entry's: 1M transitions, about 7 GB). rl-zoo3's ``enjoy`` loads
+    with ``buffer_size=1`` only the off-policy algorithms it knows by name; :func:`zoo_enjoy` registers this class as
+    ``acer`` for the length of the run. ``load`` returns a plain :class:`~sb3_acer.ACER`.
+    """
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls,
+        path: str | Path | io.BufferedIOBase,
+        env: Any = None,
+        device: Any = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> ACER:
+        """
+        ``ACER.load(path, ...)`` with ``buffer_size`` (unless given) the :func:`evaluation_buffer_size` of the model.
+
+        :param path: path of the saved model (a zip file)
+        :param env: the env to run the loaded model on
+        :param device: device of the loaded model
+        :param custom_objects: objects to use instead of the saved ones, as in SB3
+        :param print_system_info: print the saving and loading systems
+        :param force_reset: reset the env before the next ``learn()``
+        :param kwargs: attributes to override, as for ``ACER.load``
+        :return: the loaded model, an ``ACER`` with a replay buffer of one segment per env
+        """
+        if "buffer_size" not in kwargs:
+            kwargs["buffer_size"] = evaluation_buffer_size(path, env, kwargs.get("n_steps"))
+        return ACER.load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+
+
+@contextlib.contextmanager
+def _registered(name: str, algo_class: type[BaseAlgorithm]) -> Iterator[None]:
+    """``rl_zoo3.utils.ALGOS[name]`` is ``algo_class`` for the length of the block (then what it was before)."""
+    from rl_zoo3.utils import ALGOS
+
+    previous = ALGOS.get(name)
+    ALGOS[name] = algo_class
+    try:
+        yield
+    finally:
+        if previous is None:
+            del ALGOS[name]
+        else:
+            ALGOS[name] = previous
+
+
 # ---------------------------------------------------------------------------------- registration
 
 
@@ -532,7 +631,8 @@ else:
 
 class _ReliableExperimentManager(_ManagerBase):
     """
-    Parts of :func:`_acer_experiment_manager`'s class for many workers and for resuming (a mixin of rl-zoo3's manager).
+    Parts of :func:`acer_experiment_manager_class`'s class for many workers and for resuming (a mixin of rl-zoo3's
+    manager, overriding its methods).
 
     Tuning with ``--storage`` (any algorithm) first creates the storage and study with :func:`prepare_study`.
     For ACER: ``--save-freq`` writes :class:`AtomicCheckpointCallback` checkpoints; ``-i`` with a checkpoint
@@ -572,32 +672,141 @@ class _ReliableExperimentManager(_ManagerBase):
         super().learn(cast("BaseAlgorithm", _ContinuedTraining(model)))
 
 
-def _acer_experiment_manager() -> type[ExperimentManager]:
+def register_acer(sample_n_envs: bool | None = None) -> None:
     """
-    A subclass of rl-zoo3's ``ExperimentManager`` that also tunes ``n_envs`` (``--algo acer`` only).
+    Make rl-zoo3 know ``--algo acer``, through its registries only; calling it again changes nothing.
 
-    The zoo reads ``self.n_envs`` in its trial objective, after passing it to the sampler, to
-    create the trial's envs and scale the evaluation frequency. Here ``n_envs`` is a property that
-    returns the value drawn for the trial running in the current thread (``--n-jobs`` runs trials
-    in threads), and the YAML value otherwise.
+    Adds ACER to ``rl_zoo3.utils.ALGOS`` (the dict that ``rl_zoo3.train``, ``enjoy``, ``exp_manager``,
+    ``record_video``... import), :func:`sample_acer_params` to ``HYPERPARAMS_SAMPLER`` and :func:`convert_acer_params`
+    to ``HYPERPARAMS_CONVERTER``. ``rl_zoo3.train.train()`` called after it trains and tunes ACER with rl-zoo3's own
+    manager; :func:`zoo_train` (``scripts/train.py``) runs it with :func:`acer_experiment_manager_class`'s, which also
+    draws ``n_envs`` per trial, creates tuning storages safely and writes and resumes atomic checkpoints.
+
+    :param sample_n_envs: Whether tuning through :func:`zoo_train` draws ``n_envs`` from :data:`N_ENVS_CHOICES` for
+        each trial (False: the YAML's ``n_envs`` is kept; None, the default: as set before, initially True)
+    """
+    from rl_zoo3 import hyperparams_opt
+    from rl_zoo3.utils import ALGOS
+
+    ALGOS[ALGO_NAME] = ACER
+    hyperparams_opt.HYPERPARAMS_SAMPLER[ALGO_NAME] = sample_acer_params
+    hyperparams_opt.HYPERPARAMS_CONVERTER[ALGO_NAME] = convert_acer_params  # its loader of a study's trial (--trial-id)
+    if sample_n_envs is not None:
+        acer_experiment_manager_class().sample_n_envs = sample_n_envs  # type: ignore[attr-defined]
+
+
+def acer_experiment_manager_class() -> type[ExperimentManager]:
+    """
+    The subclass of rl-zoo3's ``ExperimentManager`` that :func:`zoo_train` (``scripts/train.py``) runs.
 
     For every algorithm, tuning with ``--storage`` first creates the storage and the study with
-    :func:`prepare_study`. For ACER, ``--save-freq`` checkpoints are written by
-    :class:`AtomicCheckpointCallback` (with the replay buffer when ``--save-replay-buffer`` is
-    given, and the ``VecNormalize`` statistics), ``-i <prefix>_<steps>_steps.zip`` loads the
-    replay buffer and statistics of that checkpoint (not the ``replay_buffer.pkl`` and
-    ``vecnormalize.pkl`` of the end of a run), and a continued training (``-i``) keeps
-    ``num_timesteps``: ``-n`` steps are added to those of the loaded agent.
+    :func:`prepare_study`. For ACER, ``--save-freq`` checkpoints are written by :class:`AtomicCheckpointCallback`
+    (with the replay buffer when ``--save-replay-buffer`` is given, and the ``VecNormalize`` statistics),
+    ``-i <prefix>_<steps>_steps.zip`` loads the replay buffer and statistics of that checkpoint (not the
+    ``replay_buffer.pkl`` and ``vecnormalize.pkl`` of the end of a run), a continued training (``-i``) keeps
+    ``num_timesteps`` (``-n`` steps are added to those of the loaded agent), and tuning draws ``n_envs`` for each
+    trial (:func:`_with_n_envs_drawn_per_trial`). Other algorithms train as with rl-zoo3's own manager.
 
     :return: the class (created once, on first use)
     """
     global _manager_class
-    if _manager_class is not None:
-        return _manager_class
+    if _manager_class is None:
+        from rl_zoo3.exp_manager import ExperimentManager
 
+        reliable = type("ReliableExperimentManager", (_ReliableExperimentManager, ExperimentManager), {})
+        _manager_class = _with_n_envs_drawn_per_trial(reliable)
+    return _manager_class
+
+
+# ---------------------------------------------------------------------------------- rl-zoo3 internals
+#
+# rl-zoo3's extension points are its registries (ALGOS, HYPERPARAMS_SAMPLER, HYPERPARAMS_CONVERTER) and the methods of
+# ExperimentManager, which a subclass overrides. Two things this module needs have none; each is one function below,
+# written against rl-zoo3 RL_ZOO3_CHECKED_VERSION. rl_zoo3_assumptions_broken() lists what they assume that no longer
+# holds: tests/test_zoo.py asserts it is empty (and tests the behaviour of both), zoo_train refuses to run without it.
+
+#: The rl-zoo3 release the workarounds below were written against
+RL_ZOO3_CHECKED_VERSION = "2.9.2"
+
+
+def rl_zoo3_assumptions_broken() -> list[str]:
+    """
+    What :func:`_rl_zoo3_train_with_manager` and :func:`_with_n_envs_drawn_per_trial` assume of rl-zoo3 and no longer
+    holds in the installed release.
+
+    :return: one line per broken assumption (empty: all hold)
+    """
+    import rl_zoo3.train
     from rl_zoo3.exp_manager import ExperimentManager
 
-    class ACERExperimentManager(_ReliableExperimentManager, ExperimentManager):
+    def names(function: Any) -> tuple[str, ...]:
+        """Global and attribute names that a function's own code reads (not those of nested functions)."""
+        return tuple(function.__code__.co_names)
+
+    broken = []
+    if "ExperimentManager" not in names(rl_zoo3.train.train):
+        broken.append("_rl_zoo3_train_with_manager: rl_zoo3.train.train() does not look up ExperimentManager globally")
+    if "setup_experiment" not in names(rl_zoo3.train.train):
+        broken.append("experiment_manager: rl_zoo3.train.train() does not call the manager's setup_experiment()")
+    if "n_envs" not in names(ExperimentManager.__init__):
+        broken.append("_with_n_envs_drawn_per_trial: ExperimentManager.__init__ does not set self.n_envs")
+    for name in ("n_envs", "HYPERPARAMS_SAMPLER", "create_envs", "_hyperparams"):
+        if name not in names(ExperimentManager.objective):
+            broken.append(f"_with_n_envs_drawn_per_trial: ExperimentManager.objective no longer reads {name}")
+    return broken
+
+
+def _check_rl_zoo3() -> None:
+    """Raise if the installed rl-zoo3 breaks an assumption of :func:`rl_zoo3_assumptions_broken`."""
+    broken = rl_zoo3_assumptions_broken()
+    if broken:
+        import rl_zoo3
+
+        raise RuntimeError(
+            f"sb3_acer.zoo works around internals of rl-zoo3 {RL_ZOO3_CHECKED_VERSION} that rl-zoo3 "
+            f"{rl_zoo3.__version__} changed: {'; '.join(broken)}"
+        )
+
+
+@contextlib.contextmanager
+def _rl_zoo3_train_with_manager(manager_class: type[ExperimentManager]) -> Iterator[None]:
+    """
+    ``rl_zoo3.train.train()`` builds its experiment manager from ``manager_class`` for the length of the block.
+
+    Workaround for rl-zoo3 2.9.2: ``train()`` parses the command line and constructs the ``ExperimentManager`` that
+    ``rl_zoo3/train.py`` imported into its module globals, and takes no argument, option or registry entry for
+    another class. That global is replaced here for one ``train()`` call and restored after it.
+
+    :param manager_class: a subclass of rl-zoo3's ``ExperimentManager``
+    """
+    import rl_zoo3.train
+
+    _check_rl_zoo3()
+    original = rl_zoo3.train.ExperimentManager  # type: ignore[attr-defined]
+    rl_zoo3.train.ExperimentManager = manager_class  # type: ignore[attr-defined, misc]
+    try:
+        yield
+    finally:
+        rl_zoo3.train.ExperimentManager = original  # type: ignore[attr-defined, misc]
+
+
+def _with_n_envs_drawn_per_trial(base: type[ExperimentManager]) -> type[ExperimentManager]:
+    """
+    A subclass of ``base`` whose trials (``--algo acer -optimize``) also draw ``n_envs``.
+
+    Workaround for rl-zoo3 2.9.2, where a sampler receives ``n_envs`` but cannot change it:
+    ``ExperimentManager.objective`` reads ``self.n_envs`` (set from the YAML by ``__init__`` and
+    ``_preprocess_hyperparams``), passes it to the sampler, creates the trial's envs with it and divides the
+    evaluation frequency by it, and the ``--n-jobs`` trials run in threads that share the manager. Here ``n_envs`` is
+    a property that returns, in the thread of a trial, the value drawn for it (:func:`suggest_n_envs`), and the
+    YAML's value elsewhere. The same objective replaces the YAML's ``policy_kwargs`` by the sampled ones; it hands
+    them to :func:`sample_acer_params` (in a thread-local) to be merged instead.
+
+    :param base: rl-zoo3's ``ExperimentManager`` or a subclass
+    :return: the subclass (``sample_n_envs``: whether trials draw ``n_envs``)
+    """
+
+    class ACERExperimentManager(base):  # type: ignore[valid-type, misc]
         """rl-zoo3's ``ExperimentManager``; tuning ``--algo acer`` also draws ``n_envs``."""
 
         sample_n_envs: bool = True
@@ -607,7 +816,7 @@ def _acer_experiment_manager() -> type[ExperimentManager]:
             self._n_envs = 1
             super().__init__(*args, **kwargs)
 
-        @property  # type: ignore[override]
+        @property
         def n_envs(self) -> int:
             trial_n_envs = getattr(self._trial_state, "n_envs", None)
             return self._n_envs if trial_n_envs is None else trial_n_envs
@@ -628,37 +837,8 @@ def _acer_experiment_manager() -> type[ExperimentManager]:
                 self._trial_state.n_envs = None
                 _trial_context.policy_kwargs = None
 
-    _manager_class = ACERExperimentManager
-    return _manager_class
-
-
-def register_acer(sample_n_envs: bool = True) -> None:
-    """
-    Make rl-zoo3 know ``--algo acer``; calling it again changes nothing.
-
-    Adds ACER to ``rl_zoo3.utils.ALGOS`` (the dict that ``rl_zoo3.train``, ``enjoy``,
-    ``exp_manager``, ``record_video``... import), :func:`sample_acer_params` to
-    ``HYPERPARAMS_SAMPLER`` and :func:`convert_acer_params` to ``HYPERPARAMS_CONVERTER``, and makes
-    ``rl_zoo3.train`` use an ``ExperimentManager`` that also tunes ``n_envs`` for ACER.
-
-    :param sample_n_envs: Whether ``-optimize`` draws ``n_envs`` from :data:`N_ENVS_CHOICES` for
-        each trial (False: the YAML's ``n_envs`` is kept)
-    """
-    import rl_zoo3.train
-    from rl_zoo3 import hyperparams_opt
-    from rl_zoo3.utils import ALGOS
-
-    from sb3_acer.acer import ACER
-
-    ALGOS[ALGO_NAME] = ACER
-    hyperparams_opt.HYPERPARAMS_SAMPLER[ALGO_NAME] = sample_acer_params
-    # Present in rl-zoo3 2.9; its loader of a study's trial (--trial-id) needs it
-    converters = getattr(hyperparams_opt, "HYPERPARAMS_CONVERTER", None)
-    if converters is not None:
-        converters[ALGO_NAME] = convert_acer_params
-    manager = _acer_experiment_manager()
-    manager.sample_n_envs = sample_n_envs  # type: ignore[attr-defined]
-    rl_zoo3.train.ExperimentManager = manager  # type: ignore[attr-defined, misc]
+    ACERExperimentManager.__qualname__ = ACERExperimentManager.__name__
+    return ACERExperimentManager
 
 
 # ---------------------------------------------------------------------------------- entry points
@@ -710,28 +890,6 @@ def _zoo_args(args: Sequence[str], conf_file: str | Path | None, with_conf: bool
     return result
 
 
-def _ensure_load_from_hub() -> None:
-    """
-    Make ``rl_zoo3.enjoy`` importable where ``rl_zoo3.load_from_hub`` is not.
-
-    rl-zoo3 2.9's ``load_from_hub`` imports ``requests``, which rl-zoo3 does not declare (recent
-    ``huggingface_hub`` no longer needs it); ``enjoy`` imports it only to download agents from the
-    hub. Where it cannot be imported, a stand-in whose ``download_from_hub`` raises that
-    ``ImportError`` takes its place, so agents on disk can still be run.
-    """
-    try:
-        importlib.import_module("rl_zoo3.load_from_hub")
-    except ImportError as error:
-        reason = error
-
-        def download_from_hub(*args: Any, **kwargs: Any) -> None:
-            raise ImportError(f"Downloading an agent from the Hugging Face hub needs rl_zoo3.load_from_hub: {reason}")
-
-        stand_in = types.ModuleType("rl_zoo3.load_from_hub")
-        stand_in.download_from_hub = download_from_hub  # type: ignore[attr-defined]
-        sys.modules["rl_zoo3.load_from_hub"] = stand_in
-
-
 def _run(entry: Any, prog: str, args: list[str]) -> None:
     saved_argv = sys.argv
     sys.argv = [prog, *args]
@@ -741,18 +899,8 @@ def _run(entry: Any, prog: str, args: list[str]) -> None:
         sys.argv = saved_argv
 
 
-def zoo_train(argv: Sequence[str] | None = None, conf_file: str | Path | None = None) -> None:
-    """
-    Register ACER and run ``rl_zoo3.train.train()`` on ``argv``: every zoo flag works.
-
-    ``--algo`` defaults to ``acer``, and for ACER ``--conf-file conf_file`` is added unless
-    ``--conf-file`` / ``-conf`` is given. Environment packages of :data:`OPTIONAL_ENV_PACKAGES`
-    are imported when ``--env`` needs them (as ``--gym-packages`` would).
-
-    :param argv: the zoo's command line without the program name (default: ``sys.argv[1:]``)
-    :param conf_file: default hyperparameter file of ACER (None: :data:`DEFAULT_CONFIG_FILE` where it
-        exists, else the zoo's own default, ``rl_zoo3/hyperparams/acer.yml``)
-    """
+def _run_train(argv: Sequence[str] | None, conf_file: str | Path | None, manager_class: type[ExperimentManager]) -> None:
+    """``rl_zoo3.train.train()`` on the zoo command line of :func:`zoo_train`, with ``manager_class`` as its manager."""
     register_acer()
     if conf_file is None and DEFAULT_CONFIG_FILE.is_file():
         conf_file = DEFAULT_CONFIG_FILE
@@ -760,24 +908,82 @@ def zoo_train(argv: Sequence[str] | None = None, conf_file: str | Path | None = 
     _import_env_packages(_preparse(args).env)
     import rl_zoo3.train
 
-    _run(rl_zoo3.train.train, sys.argv[0], args)
+    with _rl_zoo3_train_with_manager(manager_class):
+        _run(rl_zoo3.train.train, sys.argv[0], args)
+
+
+def zoo_train(argv: Sequence[str] | None = None, conf_file: str | Path | None = None) -> None:
+    """
+    Register ACER and run ``rl_zoo3.train.train()`` on ``argv``: every zoo flag works.
+
+    ``--algo`` defaults to ``acer``, and for ACER ``--conf-file conf_file`` is added unless
+    ``--conf-file`` / ``-conf`` is given. Environment packages of :data:`OPTIONAL_ENV_PACKAGES`
+    are imported when ``--env`` needs them (as ``--gym-packages`` would). The zoo runs the experiment
+    with :func:`acer_experiment_manager_class`'s manager.
+
+    :param argv: the zoo's command line without the program name (default: ``sys.argv[1:]``)
+    :param conf_file: default hyperparameter file of ACER (None: :data:`DEFAULT_CONFIG_FILE` where it
+        exists, else the zoo's own default, ``rl_zoo3/hyperparams/acer.yml``)
+    """
+    _run_train(argv, conf_file, acer_experiment_manager_class())
+
+
+class _ManagerArguments(Exception):
+    """Raised instead of constructing the experiment manager: the arguments ``rl_zoo3.train.train()`` gave it."""
+
+    def __init__(self, args: tuple[Any, ...], kwargs: dict[str, Any]) -> None:
+        super().__init__("experiment manager arguments")
+        self.manager_args = args
+        self.manager_kwargs = kwargs
+
+
+def experiment_manager(argv: Sequence[str], conf_file: str | Path | None = None) -> ExperimentManager:
+    """
+    The experiment manager that ``scripts/train.py argv`` (:func:`zoo_train`) trains with, built but not run.
+
+    The command line goes through the same route as in :func:`zoo_train` (ACER registered, ``--algo`` and
+    ``--conf-file`` defaults, env packages, rl-zoo3's own parser and its defaults, the seeding of ``train()``); the
+    manager is the same class with the same arguments. ``setup_experiment()`` then returns the model that command
+    trains (and creates its run folder under ``-f``), and ``learn(model)`` trains it as the command does:
+    ``scripts/benchmark.py`` builds its models so.
+
+    :param argv: the zoo's command line without the program name, e.g. ``["--env", "CartPole-v1", "-n", "20000"]``
+    :param conf_file: default hyperparameter file of ACER, as for :func:`zoo_train`
+    :return: the manager (:func:`acer_experiment_manager_class`)
+    :raises SystemExit: where the zoo's parser refuses the command line
+    """
+    manager_class = acer_experiment_manager_class()
+
+    class ArgumentsOnly(manager_class):  # type: ignore[valid-type, misc]
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            raise _ManagerArguments(args, kwargs)
+
+    try:
+        _run_train(argv, conf_file, ArgumentsOnly)
+    except _ManagerArguments as given:
+        return manager_class(*given.manager_args, **given.manager_kwargs)
+    raise RuntimeError("rl_zoo3.train.train() returned without building its experiment manager")
 
 
 def zoo_enjoy(argv: Sequence[str] | None = None) -> None:
     """
     Register ACER and run ``rl_zoo3.enjoy.enjoy()`` on ``argv`` (``--algo`` defaults to ``acer``).
 
-    The hyperparameters come from the trained agent's folder (``config.yml``), as in the zoo.
+    The hyperparameters come from the trained agent's folder (``config.yml``), as in the zoo. The agent is loaded by
+    :class:`EvaluationACER`: its replay buffer holds one segment per env, not the capacity it was trained with.
 
     :param argv: the zoo's command line without the program name (default: ``sys.argv[1:]``)
     """
     register_acer()
     args = _zoo_args(sys.argv[1:] if argv is None else argv, None, False)
     _import_env_packages(_preparse(args).env)
-    _ensure_load_from_hub()
-    import rl_zoo3.enjoy
+    try:
+        import rl_zoo3.enjoy
+    except ImportError as error:  # rl_zoo3.enjoy imports rl_zoo3.load_from_hub, which needs requests
+        raise ImportError(f"rl_zoo3.enjoy cannot be imported ({error}): pip install 'sb3-acer[zoo]'") from error
 
-    _run(rl_zoo3.enjoy.enjoy, sys.argv[0], args)
+    with _registered(ALGO_NAME, EvaluationACER):
+        _run(rl_zoo3.enjoy.enjoy, sys.argv[0], args)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

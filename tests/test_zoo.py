@@ -20,18 +20,26 @@ import numpy as np
 import optuna
 import pytest
 import yaml
+from helpers import hyperparameters
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_acer import ACER
 from sb3_acer.zoo import (
     ALGO_NAME,
     N_ENVS_CHOICES,
-    _acer_experiment_manager,
+    RL_ZOO3_CHECKED_VERSION,
+    EvaluationACER,
     _import_env_packages,
     _zoo_args,
+    acer_experiment_manager_class,
     convert_acer_params,
+    evaluation_buffer_size,
+    experiment_manager,
     register_acer,
+    rl_zoo3_assumptions_broken,
     sample_acer_params,
+    zoo_enjoy,
+    zoo_train,
 )
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -83,6 +91,7 @@ def test_import_sb3_acer_does_not_need_rl_zoo3() -> None:
 
 
 def test_register_acer_is_idempotent() -> None:
+    """register_acer fills rl-zoo3's registries and touches nothing else of rl-zoo3."""
     import rl_zoo3
     import rl_zoo3.exp_manager
     import rl_zoo3.train
@@ -95,8 +104,61 @@ def test_register_acer_is_idempotent() -> None:
     assert rl_zoo3.ALGOS[ALGO_NAME] is ACER and rl_zoo3.exp_manager.ALGOS[ALGO_NAME] is ACER
     assert HYPERPARAMS_SAMPLER[ALGO_NAME] is sample_acer_params
     assert HYPERPARAMS_CONVERTER[ALGO_NAME] is convert_acer_params
-    assert rl_zoo3.train.ExperimentManager is _acer_experiment_manager()
-    assert issubclass(rl_zoo3.train.ExperimentManager, rl_zoo3.exp_manager.ExperimentManager)
+    assert rl_zoo3.train.ExperimentManager is rl_zoo3.exp_manager.ExperimentManager
+    assert issubclass(acer_experiment_manager_class(), rl_zoo3.exp_manager.ExperimentManager)
+
+
+def test_rl_zoo3_internals_the_workarounds_rely_on() -> None:
+    """
+    sb3_acer.zoo's two workarounds of rl-zoo3 internals (no extension point exists for them) still find what they
+    rely on. If this fails, rl-zoo3 changed under them: see sb3_acer.zoo's "rl-zoo3 internals" section.
+    """
+    import rl_zoo3
+
+    broken = rl_zoo3_assumptions_broken()
+    assert broken == [], f"rl-zoo3 {rl_zoo3.__version__} (workarounds written for {RL_ZOO3_CHECKED_VERSION}): {broken}"
+
+
+def test_zoo_train_runs_the_acer_manager_and_restores_rl_zoo3(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """zoo_train runs rl-zoo3's train() with the ACER manager, and leaves rl_zoo3.train as it found it."""
+    import rl_zoo3.exp_manager
+    import rl_zoo3.train
+
+    manager_class = acer_experiment_manager_class()
+    used: list[type] = []
+    setup_experiment = manager_class.setup_experiment
+
+    def recording_setup_experiment(self: Any) -> Any:
+        used.append(type(self))
+        assert rl_zoo3.train.ExperimentManager is manager_class  # during the run only
+        return setup_experiment(self)
+
+    monkeypatch.setattr(manager_class, "setup_experiment", recording_setup_experiment)
+    monkeypatch.chdir(tmp_path)
+    zoo_train(["--env", "CartPole-v1", "-n", "40", "-f", str(tmp_path), "--eval-freq", "-1", "--verbose", "0", *FAST])
+    assert used == [manager_class]
+    assert rl_zoo3.train.ExperimentManager is rl_zoo3.exp_manager.ExperimentManager
+    assert ACER.load(tmp_path / "acer" / "CartPole-v1_1" / "CartPole-v1.zip").num_timesteps == 40
+
+
+@pytest.mark.parametrize("args", [[], ["-params", "learning_rate:'lin_1e-3'", "policy_kwargs:dict(net_arch=[32])"]])
+def test_experiment_manager_builds_what_train_py_trains(trained: Path, tmp_path: Path, args: list[str]) -> None:
+    """experiment_manager() of a scripts/train.py command line builds the model that command trains."""
+    import rl_zoo3.exp_manager
+    import rl_zoo3.train
+
+    command = ["--env", "CartPole-v1", "-n", "2000", "--seed", "1", "--eval-freq", "1000", "--eval-episodes", "2"]
+    manager = experiment_manager([*command, "-f", str(tmp_path), *FAST, *args])
+    assert type(manager) is acer_experiment_manager_class()
+    assert rl_zoo3.train.ExperimentManager is rl_zoo3.exp_manager.ExperimentManager
+    assert (manager.n_timesteps, manager.seed, manager.eval_freq, manager.log_interval) == (2000, 1, 1000, -1)
+    model, _ = manager.setup_experiment()
+    assert isinstance(model, ACER)
+    if not args:  # the trained fixture is this command line
+        saved = ACER.load(trained / "acer" / "CartPole-v1_1" / "CartPole-v1.zip")
+        assert hyperparameters(model) == hyperparameters(saved)
+    else:
+        assert model.lr_schedule(0.5) == pytest.approx(5e-4) and model.policy_kwargs == {"net_arch": [32]}
 
 
 @pytest.mark.parametrize(
@@ -141,9 +203,9 @@ def test_sampled_params_build_acer(env_id: str) -> None:
 
 
 def _manager(tmp_path: Path, env_id: str, n_timesteps: int, optimize: bool, hyperparams: dict[str, Any]) -> Any:
-    """rl-zoo3's experiment manager for ACER (the one register_acer installs), in this process."""
+    """The experiment manager for ACER that zoo_train runs, in this process."""
     register_acer()
-    manager_class = _acer_experiment_manager()
+    manager_class = acer_experiment_manager_class()
     return manager_class(
         argparse.Namespace(env_kwargs=None),
         ALGO_NAME,
@@ -260,6 +322,45 @@ def test_train_saves_model_config_and_buffer(trained: Path) -> None:
 def test_enjoy_runs_saved_model(trained: Path, tmp_path: Path) -> None:
     output = _run(ENJOY, "--env", "CartPole-v1", "-f", str(trained), "--no-render", "-n", "300", cwd=tmp_path)
     assert "Episode Reward" in output
+
+
+def test_enjoy_allocates_one_segment_per_env(trained: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The agent zoo_enjoy runs has a replay buffer of n_steps rows per env, not the capacity it was trained with."""
+    from rl_zoo3.utils import ALGOS
+
+    buffers: list[Any] = []
+    predict = ACER.predict
+
+    def recording_predict(self: ACER, *args: Any, **kwargs: Any) -> Any:
+        buffers.append(self.replay_buffer)
+        return predict(self, *args, **kwargs)
+
+    monkeypatch.setattr(ACER, "predict", recording_predict)
+    zoo_enjoy(["--env", "CartPole-v1", "-f", str(trained), "--no-render", "-n", "20", "--verbose", "0"])
+    assert len(buffers) == 20 and all(buffer is buffers[0] for buffer in buffers)
+    path = trained / "acer" / "CartPole-v1_1" / "CartPole-v1.zip"
+    full = ACER.load(path).replay_buffer  # the training capacity: buffer_size 4000 over 8 envs
+    buffer = buffers[0]
+    assert (full.buffer_size, full.n_envs) == (500, 8)
+    assert (buffer.buffer_size, buffer.n_envs) == (5, 8)  # n_steps rows of 8 envs
+    assert buffer.observations.nbytes * 100 == full.observations.nbytes
+    assert ALGOS[ALGO_NAME] is ACER  # registered for the length of the run only
+
+
+def test_evaluation_load(trained: Path, tmp_path: Path) -> None:
+    """EvaluationACER.load: the smallest buffer ACER accepts, for the saved or the given n_envs and n_steps."""
+    path = tmp_path / "agent.zip"
+    shutil.copy(trained / "acer" / "CartPole-v1_1" / "CartPole-v1.zip", path)
+    assert evaluation_buffer_size(path) == 8 * 5 and evaluation_buffer_size(tmp_path / "agent") == 40
+    model = EvaluationACER.load(path)
+    assert type(model) is ACER and model.buffer_size == 40 and model.replay_buffer.buffer_size == 5
+    assert model.num_timesteps == 2000 and model.n_steps == 5
+    env = make_vec_env("CartPole-v1", n_envs=2)
+    with open(path, "rb") as file:
+        assert evaluation_buffer_size(file, env, n_steps=3) == 6 and file.tell() == 0
+        model = EvaluationACER.load(file, env=env, n_steps=3)
+    assert (model.n_envs, model.buffer_size, model.replay_buffer.buffer_size) == (2, 6, 3)
+    assert EvaluationACER.load(path, buffer_size=800).replay_buffer.buffer_size == 100  # given: kept
 
 
 def test_continue_training_with_replay_buffer(trained: Path, tmp_path: Path) -> None:
