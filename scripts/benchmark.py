@@ -7,10 +7,12 @@ Sample efficiency (JSONL of runs, ``table.md``, one learning-curve PNG per env):
     python scripts/benchmark.py --envs CartPole-v1 Pendulum-v1 --algos acer ppo a2c dqn sac \
         --seeds 0 1 2 --timesteps 100000 --out benchmark_results/
 
-Peers read their hyperparameters from the installed ``rl_zoo3`` package (``hyperparams/{algo}.yml``),
-ACER from this repository's ``hyperparams/acer.yml`` (same zoo format). Every (env, algo, seed) run
-uses the same budget and seed, in a fresh worker process (``--workers``) with one torch thread.
-Pairs without a zoo entry or with an incompatible action space (DQN on Box, SAC on Discrete) are skipped.
+Every run is the run of a ``scripts/train.py`` command line (recorded as ``zoo_command``): its envs and model are
+built by the zoo's own experiment manager (``sb3_acer.zoo.experiment_manager``) and trained by its ``learn``, so a
+benchmark number is a number of what ``scripts/train.py`` trains. Peers read their hyperparameters from the installed
+``rl_zoo3`` package (``hyperparams/{algo}.yml``), ACER from this repository's ``hyperparams/acer.yml`` (same zoo
+format). Every (env, algo, seed) run uses the same budget and seed, in a fresh worker process (``--workers``) with one
+torch thread. Pairs without a zoo entry or with an incompatible action space (DQN on Box, SAC on Discrete) are skipped.
 
 Throughput (ACER ``replay_ratio=4`` against A2C, CartPole-v1, 8 envs, ``n_steps=20``)::
 
@@ -22,16 +24,20 @@ Tables and plots again from runs already made (say seeds run on different machin
 """
 
 import argparse
+import contextlib
 import copy
+import io
 import json
 import multiprocessing as mp
 import os
 import resource
+import shlex
 import sys
+import tempfile
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,28 +48,27 @@ import rl_zoo3.import_envs  # registers the zoo extra envs
 import torch as th
 import yaml
 from gymnasium import spaces
-from rl_zoo3.utils import ALGOS, SimpleLinearSchedule, get_wrapper_class
-from stable_baselines3 import A2C, HerReplayBuffer
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.utils import ALGOS
+from stable_baselines3 import A2C
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
-from stable_baselines3.common.sb2_compat.rmsprop_tf_like import RMSpropTFLike
-from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize, VecTransposeImage, unwrap_vec_normalize
-from torch import nn
+from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tqdm import tqdm
 
-from sb3_acer import ACER
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # a checkout works without installing the package
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+from sb3_acer import ACER  # noqa: E402
+from sb3_acer.zoo import experiment_manager  # noqa: E402
+
 DEFAULT_THRESHOLDS = {"CartPole-v1": 475.0, "Pendulum-v1": -250.0, "Acrobot-v1": -100.0, "LunarLander-v3": 200.0}
 WINDOW = 10  # episodes in the moving mean of training returns (threshold and curves)
-SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
-EXPRESSION_KEYS = ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs")
-DROPPED_KEYS = ("callback", "monitor_kwargs")  # zoo training extras that do not change the algorithm
 DISCRETE_ONLY, BOX_ONLY = {"dqn", "qrdqn"}, {"sac", "td3", "ddpg", "tqc", "crossq"}
+EVAL_SEED_OFFSET = 10_000  # the evaluation env's seed: the run's seed + this
 
 
 @dataclass
@@ -80,19 +85,6 @@ class RunSpec:
     acer_yml: str
 
 
-@dataclass
-class Setup:
-    """Zoo hyperparameters split into constructor kwargs and env-building settings."""
-
-    kwargs: dict[str, Any]
-    n_envs: int = 1
-    normalize: dict[str, Any] | None = None
-    frame_stack: int | None = None
-    env_wrapper: Any = None
-    vec_env_wrapper: Any = None
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-
-
 # ---------------------------------------------------------------------- hyperparameters
 
 
@@ -106,61 +98,26 @@ def is_atari(env_id: str) -> bool:
     return "AtariEnv" in str(gym.spec(env_id).entry_point)
 
 
+def _entry_key(algo: str, env_id: str, entries: dict[str, Any]) -> str | None:
+    """The key of ``env_id``'s entry: itself, ``atari`` for an ALE game, a peer's ``-v4`` entry for a ``-v5`` env."""
+    if env_id in entries:
+        return env_id
+    if is_atari(env_id) and "atari" in entries:
+        return "atari"
+    previous = env_id[:-1] + str(int(env_id[-1]) - 1) if env_id[-2:] == "v5" else None
+    if algo != "acer" and previous in entries:
+        return previous  # rl-zoo3 2.9 tunes MuJoCo peers on -v4 only: same tasks, used for the -v5 envs
+    return None
+
+
 def raw_hyperparams(algo: str, env_id: str, acer_yml: str) -> dict[str, Any] | None:
-    """The YAML entry of ``env_id`` (or ``atari``; a peer's ``-v4`` entry for a ``-v5`` env), or None if missing."""
+    """The YAML entry of ``env_id`` (see :func:`_entry_key`) as written, or None if missing."""
     path = yaml_path(algo, acer_yml)
     if not path.exists():
         return None
     entries = yaml.safe_load(path.read_text()) or {}
-    key = env_id if env_id in entries else ("atari" if is_atari(env_id) and "atari" in entries else None)
-    previous = env_id[:-1] + str(int(env_id[-1]) - 1) if env_id[-2:] == "v5" else None
-    if key is None and algo != "acer" and previous in entries:
-        key = previous  # rl-zoo3 2.9 tunes MuJoCo peers on -v4 only: same tasks, used for the -v5 envs
+    key = _entry_key(algo, env_id, entries)
     return None if key is None else dict(entries[key])
-
-
-def _expression(text: str) -> Any:
-    """Evaluate a zoo python-expression string (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``)."""
-    return eval(
-        text, {"nn": nn, "th": th, "torch": th, "np": np, "RMSpropTFLike": RMSpropTFLike, "HerReplayBuffer": HerReplayBuffer}
-    )
-
-
-def _schedule(value: float | str) -> float | SimpleLinearSchedule:
-    """``"lin_7e-4"`` -> linear schedule from 7e-4 to 0; ``"1e-3"`` or 1e-3 -> constant."""
-    if isinstance(value, str) and value.startswith("lin_"):
-        return SimpleLinearSchedule(float(value[len("lin_") :]))
-    return float(value)
-
-
-def preprocess(raw: dict[str, Any]) -> Setup:
-    """Apply the RL Zoo conventions (schedules, ``normalize``, wrappers, expressions) to a YAML entry."""
-    hp = dict(raw)
-    hp.pop("n_timesteps", None)
-    for key in DROPPED_KEYS:
-        hp.pop(key, None)
-    setup = Setup(kwargs=hp, n_envs=int(hp.pop("n_envs", 1)), frame_stack=hp.pop("frame_stack", None))
-    setup.env_kwargs = hp.pop("env_kwargs", None) or {}
-    setup.env_wrapper = get_wrapper_class(hp)
-    setup.vec_env_wrapper = get_wrapper_class(hp, "vec_env_wrapper")
-    hp.pop("env_wrapper", None)
-    hp.pop("vec_env_wrapper", None)
-    normalize = hp.pop("normalize", False)
-    if isinstance(normalize, str):
-        normalize = _expression(normalize)
-    if normalize:
-        setup.normalize = dict(normalize) if isinstance(normalize, dict) else {}
-        if "gamma" in hp:
-            setup.normalize["gamma"] = hp["gamma"]
-    for key in SCHEDULE_KEYS:
-        if key in hp and not (isinstance(hp[key], (int, float)) and hp[key] < 0):
-            hp[key] = _schedule(hp[key])
-    for key in EXPRESSION_KEYS:
-        if isinstance(hp.get(key), str):
-            hp[key] = _expression(hp[key])
-    if isinstance(hp.get("train_freq"), list):
-        hp["train_freq"] = tuple(hp["train_freq"])
-    return setup
 
 
 def incompatibility(algo: str, env_id: str) -> str | None:
@@ -172,53 +129,53 @@ def incompatibility(algo: str, env_id: str) -> str | None:
     return None
 
 
-def algo_class(algo: str) -> type[BaseAlgorithm]:
-    """ACER, or the zoo's class for a peer name."""
-    return ACER if algo == "acer" else ALGOS[algo]
+# ---------------------------------------------------------------------- the zoo's envs and model
 
 
-# ---------------------------------------------------------------------- envs and model
+def zoo_command(spec: RunSpec, conf_file: str | Path | None = None) -> list[str]:
+    """
+    The ``scripts/train.py`` command line of a run (without ``-f``): no intermediate evaluation, quiet.
+
+    :param spec: the run
+    :param conf_file: the hyperparameter file (None: ACER's ``--acer-yml``, the installed zoo's file for a peer)
+    :return: the zoo arguments
+    """
+    command = ["--algo", spec.algo, "--env", spec.env_id, "-n", str(spec.timesteps), "--seed", str(spec.seed)]
+    command += ["--device", spec.device, "--eval-freq", "-1", "--verbose", "0"]
+    if conf_file is None and spec.algo == "acer":
+        conf_file = spec.acer_yml
+    return command + ([] if conf_file is None else ["--conf-file", str(conf_file)])
 
 
-def make_env(env_id: str, setup: Setup, seed: int, evaluation: bool = False) -> VecEnv:
-    """Monitor-wrapped vec env with the zoo wrappers; the eval env has 1 env and a frozen VecNormalize."""
-    env = make_vec_env(
-        env_id,
-        n_envs=1 if evaluation else setup.n_envs,
-        seed=seed,
-        env_kwargs=setup.env_kwargs,
-        wrapper_class=setup.env_wrapper,
-    )
-    if setup.vec_env_wrapper is not None:
-        env = setup.vec_env_wrapper(env)
-    if setup.normalize is not None:
-        kwargs = {**setup.normalize, **({"training": False, "norm_reward": False} if evaluation else {})}
-        env = VecNormalize(env, **kwargs)
-    if setup.frame_stack:
-        env = VecFrameStack(env, int(setup.frame_stack))
-    space = env.observation_space
-    if is_image_space(space) and not is_image_space_channels_first(space):  # type: ignore[arg-type]
-        env = VecTransposeImage(env)
-    return env
+def _conf_file(spec: RunSpec, folder: Path) -> Path | None:
+    """
+    The hyperparameter file of a run: None where the zoo finds the entry itself; for a peer's ``-v4`` entry of a
+    ``-v5`` env (which the zoo would not take), a file in ``folder`` with that entry under the ``-v5`` name.
+    """
+    path = yaml_path(spec.algo, spec.acer_yml)
+    entries = yaml.safe_load(path.read_text()) or {}
+    key = _entry_key(spec.algo, spec.env_id, entries)
+    if key is None or key in (spec.env_id, "atari"):
+        return None
+    conf_file = folder / f"{spec.algo}.yml"
+    conf_file.write_text(yaml.safe_dump({spec.env_id: entries[key]}))
+    return conf_file
 
 
-def _action_noise(hp: dict[str, Any], env: VecEnv) -> None:
-    """Replace the zoo's ``noise_type``/``noise_std`` (TD3, DDPG) with an ``action_noise`` object."""
-    noise_type, noise_std = hp.pop("noise_type", None), hp.pop("noise_std", 0.1)
-    if noise_type is None:
-        return
-    n_actions = env.action_space.shape[0]  # type: ignore[index]
-    mean, sigma = np.zeros(n_actions), noise_std * np.ones(n_actions)
-    noise_cls = OrnsteinUhlenbeckActionNoise if "ornstein" in noise_type else NormalActionNoise
-    hp["action_noise"] = noise_cls(mean=mean, sigma=sigma)
+def build(spec: RunSpec, log_folder: Path) -> tuple[ExperimentManager, BaseAlgorithm, list[str]]:
+    """
+    The zoo's experiment manager and model of a run: those ``scripts/train.py <zoo command> -f log_folder`` trains.
 
-
-def build_model(spec: RunSpec, setup: Setup, env: VecEnv) -> BaseAlgorithm:
-    """The algorithm with its tuned constructor kwargs, seeded, on ``spec.device``."""
-    kwargs = dict(setup.kwargs)
-    _action_noise(kwargs, env)
-    policy = kwargs.pop("policy", "MlpPolicy")
-    return algo_class(spec.algo)(policy, env, seed=spec.seed, device=spec.device, verbose=0, **kwargs)
+    :param spec: the run
+    :param log_folder: the zoo's ``-f`` (the run's Monitor files and ``config.yml`` go there)
+    :return: the manager, the model (its envs created, not trained) and the zoo command (without ``-f``)
+    """
+    command = zoo_command(spec, _conf_file(spec, log_folder))
+    with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints its settings whatever --verbose says
+        manager = experiment_manager([*command, "-f", str(log_folder)])
+        result = manager.setup_experiment()
+    assert result is not None  # not tuning
+    return manager, result[0], command
 
 
 class CurveCallback(BaseCallback):
@@ -253,9 +210,14 @@ def steps_to_threshold(steps: list[int], returns: list[float], threshold: float 
     return int(steps[reached[0] + WINDOW - 1]) if reached.size else None
 
 
-def evaluate(model: BaseAlgorithm, spec: RunSpec, setup: Setup) -> tuple[float, float]:
-    """Deterministic evaluation on a separate env with the same wrappers (VecNormalize obs stats copied, frozen)."""
-    eval_env = make_env(spec.env_id, setup, spec.seed + 10_000, evaluation=True)
+def evaluate(model: BaseAlgorithm, manager: ExperimentManager, spec: RunSpec) -> tuple[float, float]:
+    """
+    Deterministic evaluation on a separate env made by the zoo (its wrappers; ``VecNormalize`` frozen, with the
+    observation statistics of training), seeded with the run's seed + ``EVAL_SEED_OFFSET``.
+    """
+    with contextlib.redirect_stdout(io.StringIO()):
+        eval_env = manager.create_envs(1, eval_env=True)
+    eval_env.seed(spec.seed + EVAL_SEED_OFFSET)
     train_norm = model.get_vec_normalize_env()
     eval_norm = unwrap_vec_normalize(eval_env)
     if train_norm is not None and eval_norm is not None:
@@ -273,20 +235,21 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     try:
         raw = raw_hyperparams(spec.algo, spec.env_id, spec.acer_yml)
         assert raw is not None, f"no hyperparameters for {spec.env_id} in {yaml_path(spec.algo, spec.acer_yml)}"
-        setup = preprocess(raw)
-        env = make_env(spec.env_id, setup, spec.seed)
-        model = build_model(spec, setup, env)
-        curve = CurveCallback()
-        start = time.perf_counter()
-        model.learn(spec.timesteps, callback=curve)
-        wall = time.perf_counter() - start
-        eval_mean, eval_std = evaluate(model, spec, setup)
+        with tempfile.TemporaryDirectory(prefix="benchmark-") as log_folder:
+            manager, model, command = build(spec, Path(log_folder))
+            curve = CurveCallback()
+            manager.callbacks.append(curve)
+            start = time.perf_counter()
+            manager.learn(model)  # model.learn(n_timesteps, callback=the zoo's callbacks), then the env is closed
+            wall = time.perf_counter() - start
+            eval_mean, eval_std = evaluate(model, manager, spec)
         record.update(
             device=str(model.device),
             timesteps=int(model.num_timesteps),
             budget=spec.timesteps,
-            n_envs=setup.n_envs,
+            n_envs=manager.n_envs,
             hyperparams=raw,
+            zoo_command="python scripts/train.py " + shlex.join(command),
             eval_mean=eval_mean,
             eval_std=eval_std,
             threshold=spec.threshold,
@@ -297,7 +260,6 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             curve_steps=curve.steps,
             curve_returns=[round(r, 4) for r in curve.returns],
         )
-        env.close()
     except Exception as error:  # a failed run must not stop the others
         record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=3)}"
     return record
@@ -601,7 +563,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--device", default="auto", help="torch device of every algorithm, kept uniform (A2C/PPO are usually faster on cpu)"
     )
-    parser.add_argument("--acer-yml", default=str(REPO_ROOT / "hyperparams" / "acer.yml"))
+    parser.add_argument("--acer-yml", default=str(ROOT / "hyperparams" / "acer.yml"))
     parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
     parser.add_argument("--throughput", action="store_true", help="ACER vs A2C training steps/s on CartPole-v1 instead")
     parser.add_argument("--repeats", type=int, default=3, help="--throughput: alternating ACER/A2C pairs (median)")

@@ -1,12 +1,30 @@
-"""Smoke tests of ``scripts/benchmark.py`` on a tiny budget (the script's numbers are not checked here)."""
+"""
+``scripts/benchmark.py``: its models are the zoo's (what ``scripts/train.py`` trains), and smoke tests of its outputs on
+a tiny budget (the script's numbers are not checked here).
+"""
 
+import argparse
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark.py"
+import pytest
+
+pytest.importorskip("rl_zoo3")
+
+import torch as th
+import yaml
+from helpers import hyperparameters
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "benchmark.py"
+ACER_YML = ROOT / "hyperparams" / "acer.yml"
 
 # Zoo-format entry exercising the conventions the script must handle (schedule string, expression string)
 TINY_ACER_YML = """
@@ -18,6 +36,119 @@ CartPole-v1:
   learning_rate: lin_7e-4
   buffer_size: 4000
 """
+
+
+@pytest.fixture(scope="module")
+def benchmark() -> ModuleType:
+    """``scripts/benchmark.py`` imported as a module."""
+    spec = importlib.util.spec_from_file_location("benchmark", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _wrappers(env: Any) -> list[str]:
+    """The VecEnv wrappers of a model's env, outermost first, and the VecEnv under them."""
+    names = []
+    while isinstance(env, VecEnvWrapper):
+        names.append(type(env).__name__)
+        env = env.venv
+    return [*names, type(env).__name__]
+
+
+def _zoo_model(algo: str, env_id: str, conf_file: Path | None, seed: int, n_timesteps: int, folder: Path) -> Any:
+    """The model rl-zoo3's own ExperimentManager builds for an entry (not through sb3_acer.zoo's manager)."""
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    from sb3_acer.zoo import register_acer
+
+    register_acer()
+    manager = ExperimentManager(
+        argparse.Namespace(),
+        algo,
+        env_id,
+        str(folder),
+        n_timesteps=n_timesteps,
+        eval_freq=-1,
+        seed=seed,
+        verbose=0,
+        device="cpu",
+        config=None if conf_file is None else str(conf_file),
+    )
+    model, _ = manager.setup_experiment()
+    return model
+
+
+# an entry with a schedule string, an expression string, VecNormalize from a dict expression and a wrapper
+SCHEDULED_ACER_YML = """
+Pendulum-v1:
+  n_envs: 2
+  n_timesteps: !!float 1e4
+  policy: 'MlpPolicy'
+  n_steps: 5
+  buffer_size: 2000
+  learning_rate: lin_7e-4
+  gamma: 0.95
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  env_wrapper: gymnasium.wrappers.TimeAwareObservation
+  policy_kwargs: "dict(net_arch=dict(pi=[32], vf=[32]), activation_fn=nn.ReLU, log_std_init=-1.0, learn_std=False)"
+"""
+
+
+@pytest.mark.parametrize(
+    "algo, env_id, yml",
+    [
+        ("acer", "CartPole-v1", None),
+        ("acer", "Pendulum-v1", None),
+        ("acer", "Pendulum-v1", SCHEDULED_ACER_YML),
+        ("ppo", "CartPole-v1", None),  # peers: the installed zoo's tuned entries (schedules here)
+        ("a2c", "Pendulum-v1", None),  # (normalize, an expression string, a schedule)
+    ],
+    ids=["acer-CartPole", "acer-Pendulum", "acer-scheduled", "ppo-CartPole", "a2c-Pendulum"],
+)
+def test_benchmark_builds_the_zoo_model(
+    benchmark: ModuleType, tmp_path: Path, algo: str, env_id: str, yml: str | None
+) -> None:
+    """The benchmark's model of an entry is the one rl-zoo3's ExperimentManager builds: hyperparameters, envs, weights."""
+    acer_yml = ACER_YML
+    if yml is not None:
+        acer_yml = tmp_path / "acer.yml"
+        acer_yml.write_text(yml)
+    spec = benchmark.RunSpec(env_id, algo, 3, 500, None, 1, "cpu", str(acer_yml))
+    manager, model, command = benchmark.build(spec, tmp_path / "benchmark")
+    expected = _zoo_model(algo, env_id, acer_yml if algo == "acer" else None, 3, 500, tmp_path / "zoo")
+    assert type(model) is type(expected) and hyperparameters(model) == hyperparameters(expected)
+    assert _wrappers(model.env) == _wrappers(expected.env) and model.env.num_envs == expected.env.num_envs
+    assert manager.n_timesteps == 500 and command[:4] == ["--algo", algo, "--env", env_id]
+    for (name, value), (expected_name, expected_value) in zip(
+        model.policy.state_dict().items(), expected.policy.state_dict().items(), strict=True
+    ):
+        assert name == expected_name and th.equal(value, expected_value), name  # same seed, same initial networks
+    if yml is not None:  # what the zoo made of the strings
+        assert model.lr_schedule(0.5) == pytest.approx(3.5e-4) and model.lr_schedule(0.0) == 0.0
+        assert model.policy_kwargs["activation_fn"] is th.nn.ReLU and not model.policy.learn_std
+        assert _wrappers(model.env) == ["VecNormalize", "DummyVecEnv"] and not model.env.norm_reward
+        entry = yaml.safe_load(yml)["Pendulum-v1"]
+        assert hyperparameters(model)["gamma"] == entry["gamma"] and model.n_envs == entry["n_envs"]
+
+
+def test_peer_v4_entry_for_v5_env(benchmark: ModuleType, tmp_path: Path) -> None:
+    """A peer's -v4 entry serves a -v5 env through a hyperparameter file with the entry under the -v5 name."""
+    spec = benchmark.RunSpec("HalfCheetah-v5", "ppo", 0, 1000, None, 1, "cpu", str(ACER_YML))
+    conf_file = benchmark._conf_file(spec, tmp_path)
+    assert conf_file is not None and conf_file.parent == tmp_path
+    assert yaml.safe_load(conf_file.read_text()) == {"HalfCheetah-v5": benchmark.raw_hyperparams("ppo", "HalfCheetah-v4", "")}
+    assert benchmark.zoo_command(spec, conf_file)[-2:] == ["--conf-file", str(conf_file)]
+    acer = benchmark.RunSpec("CartPole-v1", "acer", 0, 1000, None, 1, "cpu", str(ACER_YML))
+    assert benchmark._conf_file(acer, tmp_path) is None  # the zoo finds the entry: no file of its own
+    assert benchmark.zoo_command(acer)[-2:] == ["--conf-file", str(ACER_YML)]
+
+
+def test_no_eval_in_benchmark() -> None:
+    """The benchmark parses no YAML string itself: the zoo does (one route from an entry to a model)."""
+    text = SCRIPT.read_text()
+    assert "eval(" not in text.replace("evaluate_policy(", "").replace("_eval(", "")
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
@@ -43,6 +174,7 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
         assert record["env"] == "CartPole-v1" and record["seed"] == 0 and record["timesteps"] >= 2000
         assert len(record["curve_steps"]) == len(record["curve_returns"]) > 0
         assert record["steps_per_s"] > 0 and record["peak_mem_mb"] > 0 and record["threshold"] == 475.0
+        assert record["zoo_command"].startswith(f"python scripts/train.py --algo {record['algo']} --env CartPole-v1 -n 2000")
     table = (out / "table.md").read_text()
     assert "### CartPole-v1" in table and "| acer |" in table and "| a2c |" in table
     assert "| acer |" in result.stdout
