@@ -2,7 +2,9 @@
 Run a trained ACER agent with the RL Baselines3 Zoo; every ``rl_zoo3.enjoy`` flag works.
 
 ``python scripts/enjoy.py --env CartPole-v1 -f logs/`` (``--algo`` defaults to ``acer``; the
-hyperparameters come from the agent's folder, as in the zoo). Runs from any folder.
+hyperparameters come from the agent's folder, as in the zoo). Runs from any folder. The agent is loaded
+with a replay buffer of one segment per env (``sb3_acer.zoo.EvaluationACER``), not the capacity it was
+trained with.
 """
 
 import sys

@@ -1,7 +1,7 @@
 """
-Invariants of the trajectory replay buffer, used directly and through ACER.
+Invariants of the trajectory replay buffer, used directly and through ACER, through its public methods.
 
-Most environments here are a ``CounterEnv``: its observation is ``[count, episode_step, env_id]`` where
+Most environments here are ``helpers.CountingEnv`` with vector observations ``[count, episode_step, env_id]``, where
 ``count`` is the number of steps this env instance ever took (it is *not* reset by ``reset()``), and the
 reward of a step is the ``count`` of the observation it was taken in. So the time order of stored steps
 is readable from the data itself: consecutive steps of one env have consecutive counts, the observation
@@ -11,65 +11,17 @@ cut after it), while the reset observation is ``[c + 1, 0, i]``.
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from gymnasium.wrappers import TimeLimit
-from helpers import assert_same
+from helpers import as_numpy, assert_replay_buffer_round_trip, counting_vec_env
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_acer import ACER
 from sb3_acer.buffers import DictTrajectoryReplayBuffer, TrajectoryReplayBuffer, TrajectorySamples
 
 TINY = dict(net_arch=[16])
-
-
-class CounterEnv(gym.Env):
-    """
-    Observation ``[count, episode_step, env_id]`` (see the module docstring), reward ``count``.
-
-    :param env_id: written in the observation
-    :param terminate_at: terminate the episode after this many steps (None: never terminate)
-    :param action_space: Discrete(2) by default
-    """
-
-    def __init__(self, env_id: int = 0, terminate_at: int | None = None, action_space: spaces.Space | None = None) -> None:
-        self.observation_space = spaces.Box(-np.inf, np.inf, (3,), np.float32)
-        self.action_space = spaces.Discrete(2) if action_space is None else action_space
-        self.env_id = env_id
-        self.terminate_at = terminate_at
-        self.count = 0
-        self.episode_step = 0
-        self.received_actions: list[Any] = []
-
-    def _obs(self) -> np.ndarray:
-        return np.array([self.count, self.episode_step, self.env_id], dtype=np.float32)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
-        self.episode_step = 0
-        return self._obs(), {}
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        self.received_actions.append(np.array(action, copy=True))
-        reward = float(self.count)
-        self.count += 1
-        self.episode_step += 1
-        terminated = self.terminate_at is not None and self.episode_step >= self.terminate_at
-        return self._obs(), reward, terminated, False, {}
-
-
-def counter_vec_env(
-    n_envs: int = 2, time_limit: int | None = None, terminate_at: int | None = None, **kwargs: Any
-) -> DummyVecEnv:
-    def make(env_id: int) -> gym.Env:
-        env: gym.Env = CounterEnv(env_id, terminate_at=terminate_at, **kwargs)
-        return env if time_limit is None else TimeLimit(env, max_episode_steps=time_limit)
-
-    return DummyVecEnv([lambda i=i: make(i) for i in range(n_envs)])
 
 
 def fill_direct(buffer: TrajectoryReplayBuffer, n_steps: int, truncate_every: int | None = None, start: int = 0) -> None:
@@ -99,6 +51,22 @@ def fill_direct(buffer: TrajectoryReplayBuffer, n_steps: int, truncate_every: in
             infos,
             behaviour_stats=np.full((n_envs, buffer.behaviour_dim), -np.log(2.0), dtype=np.float32),
         )
+
+
+def spy_batches(buffer: TrajectoryReplayBuffer) -> list[TrajectorySamples]:
+    """Keep every batch the buffer's ``sample`` and ``latest`` return (ACER trains on nothing else)."""
+    batches: list[TrajectorySamples] = []
+
+    def spy(method: Any) -> Any:
+        def recording(*args: Any, **kwargs: Any) -> TrajectorySamples:
+            batch = method(*args, **kwargs)
+            batches.append(batch)
+            return batch
+
+        return recording
+
+    buffer.sample, buffer.latest = spy(buffer.sample), spy(buffer.latest)  # type: ignore[method-assign]
+    return batches
 
 
 def flat_obs(batch: TrajectorySamples) -> np.ndarray:
@@ -155,7 +123,7 @@ def test_acer_segments_never_cross_write_pointer() -> None:
     """Every batch ACER trains on (on-policy and replayed) is consecutive in time, while the buffer wraps."""
     model = ACER(
         "MlpPolicy",
-        counter_vec_env(2, time_limit=5),
+        counting_vec_env(2, time_limits=5),
         n_steps=4,
         buffer_size=2 * 11,  # 11 steps per env: not a multiple of n_steps, so the pointer is anywhere
         batch_size=6,
@@ -164,15 +132,7 @@ def test_acer_segments_never_cross_write_pointer() -> None:
         policy_kwargs=TINY,
         seed=1,
     )
-    batches: list[TrajectorySamples] = []
-    get_segments = model.replay_buffer._get_segments
-
-    def spy(*args: Any, **kwargs: Any) -> TrajectorySamples:
-        batch = get_segments(*args, **kwargs)
-        batches.append(batch)
-        return batch
-
-    model.replay_buffer._get_segments = spy  # type: ignore[method-assign]
+    batches = spy_batches(model.replay_buffer)
     model.learn(200)
     buffer = model.replay_buffer
     assert buffer.full
@@ -191,7 +151,7 @@ def test_acer_segments_never_cross_write_pointer() -> None:
 
 
 def test_learn_seam_closed_with_reset() -> None:
-    model = ACER("MlpPolicy", counter_vec_env(2), n_steps=4, buffer_size=400, replay_start=0, policy_kwargs=TINY, seed=0)
+    model = ACER("MlpPolicy", counting_vec_env(2), n_steps=4, buffer_size=400, replay_start=0, policy_kwargs=TINY, seed=0)
     model.learn(16)
     buffer = model.replay_buffer
     row = buffer.newest
@@ -209,12 +169,14 @@ def test_learn_seam_closed_with_reset() -> None:
     assert buffer.truncated.sum() == 2
     np.testing.assert_array_equal(buffer.observations[row + 1, :, 1], [0, 0])
     # a segment across the seam bootstraps its last step before the seam from the observation after it
-    batch = buffer._get_segments(np.array([row - 1, row - 1]), np.arange(2), 4, None)
+    np.random.seed(0)
+    batch = buffer.sample(32, n_steps=4)
+    assert batch.truncated[:-1].sum() > 0  # segments with the seam inside them
     check_next_values(model, batch)
 
 
 def test_learn_seam_absent_without_reset() -> None:
-    model = ACER("MlpPolicy", counter_vec_env(2), n_steps=4, buffer_size=400, replay_start=0, policy_kwargs=TINY, seed=0)
+    model = ACER("MlpPolicy", counting_vec_env(2), n_steps=4, buffer_size=400, replay_start=0, policy_kwargs=TINY, seed=0)
     model.learn(16)
     buffer = model.replay_buffer
     row = buffer.newest
@@ -255,11 +217,8 @@ def check_next_values(model: ACER, batch: TrajectorySamples) -> th.Tensor:
 @pytest.mark.parametrize("action_space", [spaces.Discrete(2), spaces.Box(-1.0, 1.0, (2,), np.float32)])
 def test_truncation_vs_termination(action_space: spaces.Space) -> None:
     # env 0: episodes cut by a TimeLimit after 3 steps; env 1: episodes terminate after 3 steps
-    envs = [
-        lambda: TimeLimit(CounterEnv(0, action_space=action_space), max_episode_steps=3),
-        lambda: CounterEnv(1, terminate_at=3, action_space=action_space),
-    ]
-    model = ACER("MlpPolicy", DummyVecEnv(envs), n_steps=4, buffer_size=200, replay_start=0, policy_kwargs=TINY, seed=0)
+    env = counting_vec_env(2, lengths=[None, (3,)], time_limits=[3, None], action_space=action_space)
+    model = ACER("MlpPolicy", env, n_steps=4, buffer_size=200, replay_start=0, policy_kwargs=TINY, seed=0)
     model.learn(40)
     buffer = model.replay_buffer
     n = buffer.pos
@@ -323,7 +282,7 @@ class BehaviourCheck(BaseCallback):
 def test_stored_mu_is_acting_distribution(discrete: bool) -> None:
     low, high = np.array([0.0, -2.0], np.float32), np.array([1.0, 6.0], np.float32)
     action_space = spaces.Discrete(3) if discrete else spaces.Box(low, high, dtype=np.float32)
-    env = counter_vec_env(2, time_limit=7, action_space=action_space)
+    env = counting_vec_env(2, time_limits=7, action_space=action_space)
     policy_kwargs = dict(TINY) if discrete else dict(TINY, log_std_init=0.5)
     model = ACER(
         "MlpPolicy", env, n_steps=8, buffer_size=400, replay_start=0, learning_rate=1e-2, policy_kwargs=policy_kwargs, seed=0
@@ -415,7 +374,7 @@ def test_sample_dtypes_images_and_dict(dict_obs: bool) -> None:
 
 
 def test_acer_bootstrap_of_newest_segment_is_current_obs() -> None:
-    model = ACER("MlpPolicy", counter_vec_env(3, time_limit=6), n_steps=5, buffer_size=300, policy_kwargs=TINY, seed=0)
+    model = ACER("MlpPolicy", counting_vec_env(3, time_limits=6), n_steps=5, buffer_size=300, policy_kwargs=TINY, seed=0)
     model.learn(45)
     latest = model.replay_buffer.latest(5)
     check_segments_consecutive(latest, np.arange(3))
@@ -449,47 +408,25 @@ def test_acer_dict_and_image_observations_stored_per_key() -> None:
 
 @pytest.mark.parametrize("dict_obs", [False, True])
 def test_save_load_replay_buffer_round_trip(tmp_path: Any, dict_obs: bool) -> None:
+    env = counting_vec_env(2, "dict" if dict_obs else "vector", time_limits=5)
     if dict_obs:
-        from stable_baselines3.common.envs import SimpleMultiObsEnv
-
-        env: Any = DummyVecEnv([lambda: TimeLimit(SimpleMultiObsEnv(), max_episode_steps=5)] * 2)
         kwargs: dict[str, Any] = dict(
             policy="MultiInputPolicy", policy_kwargs=dict(TINY, features_extractor_kwargs=dict(cnn_output_dim=8))
         )
     else:
-        env = counter_vec_env(2, time_limit=5)
         kwargs = dict(policy="MlpPolicy", policy_kwargs=TINY)
     model = ACER(env=env, n_steps=4, buffer_size=2 * 13, replay_start=0, seed=0, **kwargs)
     model.learn(40)
     buffer = model.replay_buffer
     assert buffer.full and len(buffer.terminal_observations) > 0
-    model.save_replay_buffer(tmp_path / "buffer.pkl")
     other = ACER(env=env, n_steps=4, buffer_size=2 * 13, seed=1, **kwargs)
-    other.load_replay_buffer(tmp_path / "buffer.pkl", truncate_last_traj=False)  # exactly as saved
-    loaded = other.replay_buffer
-    assert type(loaded) is type(buffer)
-    assert set(vars(loaded)) == set(vars(buffer))
-    for name, value in vars(buffer).items():
-        assert_same(value, getattr(loaded, name), name)
-    # the loaded buffer samples the same segments
-    np.random.seed(5)
-    a = buffer.sample(4, n_steps=4)
-    np.random.seed(5)
-    b = loaded.sample(4, n_steps=4)
-    for x, y in zip(a, b):
-        assert_same(*(_to_numpy(v) for v in (x, y)))
+    loaded = assert_replay_buffer_round_trip(model, other, tmp_path / "buffer.pkl", truncate_last_traj=False)  # as saved
     other.learn(8, reset_num_timesteps=False)  # and goes on being filled
     assert loaded is other.replay_buffer and loaded.pos != buffer.pos
 
 
-def _to_numpy(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {key: v.numpy() for key, v in value.items()}
-    return value.numpy()
-
-
 def test_buffer_survives_learn_calls() -> None:
-    model = ACER("MlpPolicy", counter_vec_env(2, time_limit=6), n_steps=4, buffer_size=400, policy_kwargs=TINY, seed=0)
+    model = ACER("MlpPolicy", counting_vec_env(2, time_limits=6), n_steps=4, buffer_size=400, policy_kwargs=TINY, seed=0)
     buffer = model.replay_buffer
     model.learn(24)
     assert model.replay_buffer is buffer and buffer.size() == 12
@@ -505,12 +442,12 @@ def test_buffer_survives_learn_calls() -> None:
 
 
 def test_sampling_is_seeded() -> None:
-    model = ACER("MlpPolicy", counter_vec_env(2, time_limit=4), n_steps=4, buffer_size=200, policy_kwargs=TINY, seed=0)
+    model = ACER("MlpPolicy", counting_vec_env(2, time_limits=4), n_steps=4, buffer_size=200, policy_kwargs=TINY, seed=0)
     model.learn(80)
 
     def draw(seed: int) -> list[np.ndarray]:
         model.set_random_seed(seed)
-        return [_to_numpy(x) for x in model.replay_buffer.sample(6, n_steps=4)]
+        return [as_numpy(x) for x in model.replay_buffer.sample(6, n_steps=4)]
 
     first, again, other = draw(7), draw(7), draw(8)
     for x, y in zip(first, again):

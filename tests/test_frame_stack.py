@@ -1,12 +1,13 @@
 """
 Frame-stack replay: one frame per step, stacks rebuilt at sample time exactly as ``VecFrameStack`` made them.
 
-The envs here are ``FrameEnv``: 36x36x1 uint8 frames that change on every step and never contain a 0, so that
-a zero frame in a stack is ``VecFrameStack``'s padding. Every frame encodes its env and a ``count`` of the frames
-this env instance ever produced (reset included), so the newest frame of a stack names it uniquely; a
-``Recorder`` (the outermost wrapper) keeps every stacked observation the env returned (reset, step and terminal
-observations) by that name, and the tests compare what the buffer rebuilds with it. The reward of a step is the
-``count`` of the observation it was taken in, which ties the rebuilt observations to their steps.
+The envs here are ``helpers.CountingEnv`` with frame observations: 36x36x1 uint8 frames that change on every step
+and never contain a 0, so that a zero frame in a stack is ``VecFrameStack``'s padding. Every frame encodes its env,
+the ``count`` of steps this env instance ever took and its episode, so the newest frame of a stack names it uniquely;
+a ``Recorder`` (the outermost wrapper) keeps every stacked observation the env returned (reset, step and terminal
+observations) by that name, and the tests compare what the buffer rebuilds (through ``sample`` and ``latest``) with
+it. The reward of a step is the ``count`` of the observation it was taken in, which ties the rebuilt observations to
+their steps.
 """
 
 import pickle
@@ -17,10 +18,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch as th
 from gymnasium import spaces
-from gymnasium.wrappers import TimeLimit
-from helpers import assert_same
+from helpers import FRAME_SIDE, as_numpy, assert_replay_buffer_round_trip, assert_same, counting_vec_env, frame_name
 from stable_baselines3.common.vec_env import (
     DummyVecEnv,
     VecEnv,
@@ -34,7 +33,7 @@ from sb3_acer import ACER
 from sb3_acer.buffers import DictTrajectoryReplayBuffer, TrajectoryReplayBuffer, TrajectorySamples
 from sb3_acer.frame_stack import FrameStackTrajectoryReplayBuffer, frame_stack_layout
 
-SIDE = 36
+SIDE = FRAME_SIDE
 N_STACK = 4
 #: episode lengths of the envs (cycled); env 1 is also cut by a TimeLimit of 3 steps
 LENGTHS = [(1, 3, 6, 2), (5, 2, 7), (2, 9, 1, 4)]
@@ -42,50 +41,9 @@ CNN = dict(net_arch=[16], features_extractor_kwargs=dict(features_dim=16))
 MULTI = dict(net_arch=[16], features_extractor_kwargs=dict(cnn_output_dim=8))
 
 
-class FrameEnv(gym.Env):
-    """
-    Frames ``(36, 36, 1)`` uint8 that change every step (see the module docstring); ``dict_obs`` adds a key ``vec``
-    ``[count, env_id]``. Episodes terminate after ``lengths[i % len(lengths)]`` steps in episode ``i``.
-    """
-
-    def __init__(self, env_id: int, lengths: tuple[int, ...], dict_obs: bool = False) -> None:
-        frame_space = spaces.Box(0, 255, (SIDE, SIDE, 1), np.uint8)
-        vec_space = spaces.Box(-np.inf, np.inf, (2,), np.float32)
-        self.observation_space = spaces.Dict({"img": frame_space, "vec": vec_space}) if dict_obs else frame_space
-        self.action_space = spaces.Discrete(2)
-        self.env_id, self.lengths, self.dict_obs = env_id, lengths, dict_obs
-        self.count, self.episode, self.episode_step, self.length = -1, 0, 0, lengths[0]
-
-    def _obs(self) -> Any:
-        frame = ((np.arange(SIDE * SIDE) * 7 + self.count * 13 + self.env_id * 101) % 250 + 1).astype(np.uint8)
-        frame = frame.reshape(SIDE, SIDE, 1)
-        frame[0, 0, 0] = self.env_id + 1
-        frame[0, 1, 0], frame[0, 2, 0] = self.count % 250 + 1, self.count // 250 + 1
-        if self.dict_obs:
-            return {"img": frame, "vec": np.array([self.count, self.env_id], dtype=np.float32)}
-        return frame
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
-        super().reset(seed=seed)
-        self.count += 1
-        self.length = self.lengths[self.episode % len(self.lengths)]
-        self.episode += 1
-        self.episode_step = 0
-        return self._obs(), {}
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        reward = float(self.count)
-        self.count += 1
-        self.episode_step += 1
-        return self._obs(), reward, self.episode_step >= self.length, False, {}
-
-
 def frame_vec_env(dict_obs: bool = False, lengths: list[tuple[int, ...]] = LENGTHS) -> DummyVecEnv:
-    def make(env_id: int) -> gym.Env:
-        env: gym.Env = FrameEnv(env_id, lengths[env_id], dict_obs)
-        return TimeLimit(env, max_episode_steps=3) if env_id == 1 else env
-
-    return DummyVecEnv([lambda i=i: make(i) for i in range(len(lengths))])
+    """One ``CountingEnv`` of frames per entry of ``lengths``; env 1 is also cut by a TimeLimit of 3 steps."""
+    return counting_vec_env(len(lengths), "dict" if dict_obs else "frame", lengths, time_limits=[None, 3, None])
 
 
 def newest_frame(obs: Any, stack_axis: str) -> np.ndarray:
@@ -94,10 +52,9 @@ def newest_frame(obs: Any, stack_axis: str) -> np.ndarray:
     return img[-1] if stack_axis == "first" else img[..., -1]
 
 
-def name_of(obs: Any, stack_axis: str) -> tuple[int, int]:
-    """``(env_id, count)`` of the newest frame of one stacked observation."""
-    frame = newest_frame(obs, stack_axis).astype(int)
-    return frame[0, 0] - 1, frame[0, 1] - 1 + 250 * (frame[0, 2] - 1)
+def name_of(obs: Any, stack_axis: str) -> tuple[int, int, int]:
+    """``(env_id, count, episode)`` of the newest frame of one stacked observation."""
+    return frame_name(newest_frame(obs, stack_axis))
 
 
 def env_row(obs: Any, i: int) -> Any:
@@ -112,7 +69,7 @@ class Recorder(VecEnvWrapper):
     def __init__(self, venv: VecEnv, stack_axis: str) -> None:
         super().__init__(venv)
         self.stack_axis = stack_axis
-        self.seen: dict[tuple[int, int], Any] = {}
+        self.seen: dict[tuple[int, int, int], Any] = {}
 
     def _record(self, obs: Any) -> None:
         name = name_of(obs, self.stack_axis)
@@ -151,13 +108,7 @@ def assert_obs_equal(actual: Any, expected: Any) -> None:
         np.testing.assert_array_equal(actual, expected)
 
 
-def as_numpy(obs: Any) -> Any:
-    if isinstance(obs, dict):
-        return {key: value.cpu().numpy() for key, value in obs.items()}
-    return obs.cpu().numpy() if isinstance(obs, th.Tensor) else obs
-
-
-def check_rows(obs: Any, recorder: Recorder) -> list[tuple[int, int]]:
+def check_rows(obs: Any, recorder: Recorder) -> list[tuple[int, int, int]]:
     """Every row of ``obs`` is an observation the env returned, exactly; returns their names."""
     n_rows = len(obs["img"] if isinstance(obs, dict) else obs)
     names = []
@@ -170,12 +121,16 @@ def check_rows(obs: Any, recorder: Recorder) -> list[tuple[int, int]]:
     return names
 
 
-def check_batch(batch: TrajectorySamples, recorder: Recorder) -> None:
-    """Segment steps, bootstrap and terminal rows are the env's observations, and belong to their steps."""
+def check_batch(batch: TrajectorySamples, recorder: Recorder) -> np.ndarray:
+    """
+    Segment steps, bootstrap and terminal rows are the env's observations, and belong to their steps.
+
+    :return: ``(env_id, count)`` of the first step of every segment, ``(B, 2)``
+    """
     n_steps, n_seg = batch.rewards.shape
     n_rows = n_steps * n_seg
     names = check_rows(as_numpy(batch.observations), recorder)
-    env_ids, counts = np.array(names).T
+    env_ids, counts, _ = np.array(names).T
     np.testing.assert_array_equal(counts[:n_rows].reshape(n_steps, n_seg), batch.rewards.numpy())  # step t's obs
     assert (env_ids[:n_rows].reshape(n_steps, n_seg) == env_ids[None, :n_seg]).all()  # one env per segment
     ongoing = (batch.terminated + batch.truncated)[-1].numpy() == 0
@@ -185,17 +140,13 @@ def check_batch(batch: TrajectorySamples, recorder: Recorder) -> None:
     np.testing.assert_array_equal(counts[bootstrap][ongoing], counts[n_rows - n_seg : n_rows][ongoing] + 1)
     # terminal observations of truncated steps: the step's next frame, not the reset observation
     np.testing.assert_array_equal(counts[n_rows + n_seg :], counts[batch.truncated_index.numpy()] + 1)
+    return np.stack([env_ids[:n_seg], counts[:n_seg]], axis=1)
 
 
-def check_stored(buffer: FrameStackTrajectoryReplayBuffer, recorder: Recorder) -> None:
-    """Every stored step's rebuilt stack is the observation the env returned for it."""
-    n_rows = buffer.size()
-    oldest = buffer.pos if buffer.full else 0
-    rows = np.repeat((oldest + np.arange(n_rows)) % buffer.buffer_size, buffer.n_envs)
-    envs = np.tile(np.arange(buffer.n_envs), n_rows)
-    names = check_rows(buffer._observations_at(rows, envs), recorder)
-    np.testing.assert_array_equal(np.array(names)[:, 1], buffer.rewards[rows, envs])
-    np.testing.assert_array_equal(np.array(names)[:, 0], envs)
+def check_stored(buffer: TrajectoryReplayBuffer, recorder: Recorder) -> None:
+    """Every stored step's rebuilt stack is the observation the env returned for it (``latest`` of every stored step)."""
+    first = check_batch(buffer.latest(buffer.size()), recorder)
+    np.testing.assert_array_equal(first[:, 0], np.arange(buffer.n_envs))  # segment b: env b
 
 
 def drive(buffer: TrajectoryReplayBuffer, venv: VecEnv, last_obs: Any, n: int, seed: int = 0) -> Any:
@@ -256,10 +207,11 @@ def test_rebuilt_stacks_equal_env_stacks(layout: str) -> None:
     for _ in range(10):
         check_batch(buffer.sample(8, n_steps=4), venv)
     check_batch(buffer.latest(4), venv)
-    # every valid segment start, the oldest row included
-    for start in range(buffer.buffer_size - 3):
-        rows = np.full(buffer.n_envs, (buffer.pos + start) % buffer.buffer_size)
-        check_batch(buffer._get_segments(rows, np.arange(buffer.n_envs), 4, None), venv)
+    # every valid segment start, the oldest row included, is drawn (and checked) by sample
+    stored = buffer.latest(buffer.size())  # the stored steps, oldest first
+    starts = {(int(env), int(count)) for env, count in check_batch(buffer.sample(400, n_steps=4), venv)}
+    counts = stored.rewards.numpy().astype(int)  # (T, n_envs): the count of every stored step
+    assert starts == {(env, int(count)) for env in range(buffer.n_envs) for count in counts[: len(counts) - 3, env]}
 
 
 def test_frames_before_the_oldest_row_are_kept() -> None:
@@ -273,10 +225,9 @@ def test_frames_before_the_oldest_row_are_kept() -> None:
     obs = venv.reset()
     for n in range(1, 14):
         obs = drive(buffer, venv, obs, 1, seed=n)
-        rows = np.arange(buffer.buffer_size)[: buffer.size()]
-        stacks = buffer._observations_at(np.repeat(rows, 3), np.tile(np.arange(3), len(rows)))
+        stacks = as_numpy(buffer.latest(buffer.size()).segment_observations)  # every stored step, oldest first
         check_rows(np.moveaxis(stacks, 1, -1), recorder)  # back to channels-last, as recorded
-    oldest_stack = buffer._observations_at(np.array([buffer.pos]), np.array([0]))[0]
+    oldest_stack = stacks[0]  # step 0, env 0
     assert (oldest_stack.reshape(N_STACK, -1) > 0).all()  # 4 real frames, 3 of them from overwritten rows
 
 
@@ -363,33 +314,36 @@ def test_bytes_per_step(frame_shape: tuple[int, ...], n_actions: int, n_envs: in
 
 def spy_batches(model: ACER) -> list[TrajectorySamples]:
     """
-    Keep every batch ACER trains on, and compare it with the same segments of a plain ``TrajectoryReplayBuffer``
-    fed the same steps (full stacks): every field is equal.
+    Keep every batch ACER trains on (what the buffer's ``sample`` and ``latest`` return), and compare it with the same
+    segments of a plain ``TrajectoryReplayBuffer`` fed the same steps (full stacks), sampled with the same random
+    state: every field is equal.
     """
     buffer = model.replay_buffer
     twin = TrajectoryReplayBuffer(
         buffer.buffer_size * buffer.n_envs, buffer.observation_space, buffer.action_space, device="cpu", n_envs=buffer.n_envs
     )
     batches: list[TrajectorySamples] = []
-    add, close_episodes, get_segments = buffer.add, buffer.close_episodes, buffer._get_segments
 
-    def add_both(*args: Any) -> None:
-        behaviour_stats = buffer._pending_behaviour_stats
-        add(*args)
-        twin.add(*args, behaviour_stats=behaviour_stats)
+    def both(name: str) -> Any:
+        method, twin_method = getattr(buffer, name), getattr(twin, name)
 
-    def close_both() -> None:
-        close_episodes()
-        twin.close_episodes()
+        def call(*args: Any, **kwargs: Any) -> Any:
+            state = np.random.get_state()
+            result = method(*args, **kwargs)
+            after = np.random.get_state()
+            np.random.set_state(state)
+            plain = twin_method(*args, **kwargs)
+            np.random.set_state(after)
+            if isinstance(result, TrajectorySamples):
+                for field, value, plain_value in zip(result._fields, result, plain, strict=True):
+                    assert_same(as_numpy(value), as_numpy(plain_value), field)
+                batches.append(result)
+            return result
 
-    def spy(*args: Any) -> TrajectorySamples:
-        batch = get_segments(*args)
-        for name, value, plain in zip(batch._fields, batch, twin._get_segments(*args)):
-            assert_same(as_numpy(value), as_numpy(plain), name)
-        batches.append(batch)
-        return batch
+        return call
 
-    buffer.add, buffer.close_episodes, buffer._get_segments = add_both, close_both, spy  # type: ignore[method-assign]
+    for name in ("record_behaviour", "add", "close_episodes", "sample", "latest"):
+        setattr(buffer, name, both(name))
     return batches
 
 
@@ -477,20 +431,9 @@ def test_save_load_replay_buffer_round_trip(tmp_path: Path, layout: str) -> None
     model.learn(48)
     buffer = model.replay_buffer
     assert buffer.full and len(buffer.terminal_observations) > 0
-    model.save_replay_buffer(tmp_path / "buffer.pkl")
     other = ACER(policy, venv, seed=1, **kwargs)
-    other.load_replay_buffer(tmp_path / "buffer.pkl")
-    loaded = other.replay_buffer
+    loaded = assert_replay_buffer_round_trip(model, other, tmp_path / "buffer.pkl")
     assert type(loaded) is FrameStackTrajectoryReplayBuffer
-    assert set(vars(loaded)) == set(vars(buffer))
-    for name, value in vars(buffer).items():
-        assert_same(value, getattr(loaded, name), name)
-    np.random.seed(5)
-    a = buffer.sample(4, n_steps=4)
-    np.random.seed(5)
-    b = loaded.sample(4, n_steps=4)
-    for x, y in zip(a, b):
-        assert_same(as_numpy(x), as_numpy(y))
     check_stored(loaded, venv)
     # and it goes on being filled: the env is reset by learn(), the seam closed, the stacks still check out
     other.learn(12, reset_num_timesteps=False)

@@ -10,9 +10,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
+
+pytest.importorskip("rl_zoo3")  # the zoo extra: pip install -e ".[zoo]"
+pytest.importorskip("optuna")
+
 import numpy as np
 import optuna
-import pytest
 import sqlalchemy
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env

@@ -15,10 +15,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import pytest
+
+pytest.importorskip("rl_zoo3")  # the zoo extra: pip install -e ".[zoo]"
+pytest.importorskip("optuna")
+
 import gymnasium as gym
 import numpy as np
 import optuna
-import pytest
 import yaml
 from helpers import hyperparameters
 from stable_baselines3.common.env_util import make_vec_env
