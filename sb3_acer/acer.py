@@ -1,5 +1,6 @@
 """ACER: Sample Efficient Actor-Critic with Experience Replay (Wang et al., 2017, arXiv:1611.01224)."""
 
+import inspect
 import io
 import json
 import pathlib
@@ -29,10 +30,17 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_acer.buffers import TrajectoryReplayBuffer, TrajectorySamples, check_replay_buffer, select_replay_buffer
+from sb3_acer.buffers import (
+    TensorObs,
+    TrajectoryReplayBuffer,
+    TrajectorySamples,
+    check_replay_buffer,
+    select_replay_buffer,
+)
 from sb3_acer.critics import QCritic, StochasticDuelingCritic
 from sb3_acer.distributions import DiagGaussian
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_acer.recurrent import ACERLstmPolicy, CnnLstmPolicy, MlpLstmPolicy, MultiInputLstmPolicy
 from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
 from sb3_acer.targets import importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
 from sb3_acer.trust_region import trust_region_projection
@@ -90,7 +98,8 @@ class ACER(OffPolicyAlgorithm):
         >>> action.shape
         (1,)
 
-    :param policy: The policy model (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``)
+    :param policy: The policy model (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``, and their LSTM versions
+        ``MlpLstmPolicy``, ``CnnLstmPolicy``, ``MultiInputLstmPolicy``)
     :param env: The environment to learn from (if registered in Gym, can be str)
     :param learning_rate: Learning rate, constant or a schedule of the remaining progress
     :param n_steps: Trajectory length ``k`` of every update (on-policy and replayed), in steps of one env
@@ -107,6 +116,8 @@ class ACER(OffPolicyAlgorithm):
     :param trust_region_delta: Trust-region radius ``delta`` (eq. 11)
     :param average_decay: Decay ``alpha`` of the average policy network, ``theta_a <- alpha theta_a + (1 - alpha) theta``
     :param n_sdn_samples: Number of samples ``n`` of the stochastic dueling network (Box actions)
+    :param lstm_burn_in: LSTM policies: steps before each replayed segment unrolled without gradient from the stored
+        state, to refresh it (R2D2's burn-in); 0 starts from the stored state itself
     :param action_noise: Not supported: ACER acts with its stochastic policy, which is the recorded mu
     :param replay_buffer_class: Replay buffer class (a ``TrajectoryReplayBuffer``); by default chosen from the
         observation space
@@ -124,6 +135,9 @@ class ACER(OffPolicyAlgorithm):
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
+        "MlpLstmPolicy": MlpLstmPolicy,
+        "CnnLstmPolicy": CnnLstmPolicy,
+        "MultiInputLstmPolicy": MultiInputLstmPolicy,
     }
     policy: ACERPolicy
     replay_buffer: TrajectoryReplayBuffer
@@ -147,6 +161,7 @@ class ACER(OffPolicyAlgorithm):
         trust_region_delta: float = 1.0,
         average_decay: float = 0.99,
         n_sdn_samples: int = 5,
+        lstm_burn_in: int = 0,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[TrajectoryReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -169,6 +184,7 @@ class ACER(OffPolicyAlgorithm):
             n_sdn_samples=n_sdn_samples,
             action_noise=action_noise,
             buffer_size=buffer_size,
+            lstm_burn_in=lstm_burn_in,
         )
         super().__init__(
             policy,
@@ -204,6 +220,7 @@ class ACER(OffPolicyAlgorithm):
         self.trust_region_delta = trust_region_delta
         self.average_decay = average_decay
         self.n_sdn_samples = n_sdn_samples
+        self.lstm_burn_in = lstm_burn_in
         if _init_setup_model:
             self._setup_model()
 
@@ -220,6 +237,7 @@ class ACER(OffPolicyAlgorithm):
             n_sdn_samples=self.n_sdn_samples,
             action_noise=self.action_noise,
             buffer_size=self.buffer_size,
+            lstm_burn_in=self.lstm_burn_in,
         )
         if not isinstance(self.action_space, (spaces.Discrete, spaces.Box)):
             raise ValueError(f"ACER supports Discrete and Box action spaces, got {self.action_space}")
@@ -235,6 +253,7 @@ class ACER(OffPolicyAlgorithm):
         )
         if not issubclass(self.replay_buffer_class, TrajectoryReplayBuffer):
             raise ValueError(f"ACER needs a TrajectoryReplayBuffer, got replay_buffer_class={self.replay_buffer_class}")
+        self._setup_recurrence()
         with warnings.catch_warnings():
             # SB3 (2.x) reads ``self.n_steps`` as its n-step return horizon and warns that it is ignored with a custom
             # buffer class; here ``n_steps`` is ACER's trajectory length, which the trajectory buffer does not take
@@ -246,6 +265,27 @@ class ACER(OffPolicyAlgorithm):
         # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds
         self.train_freq = TrainFreq(self.n_steps, TrainFrequencyUnit.STEP)  # type: ignore[assignment]
         self._last_behaviour_stats: np.ndarray | None = None
+
+    def _setup_recurrence(self) -> None:
+        """LSTM policies: the replay stores each step's state; the acting state starts at zero."""
+        recurrent = isinstance(self.policy_class, type) and issubclass(self.policy_class, ACERLstmPolicy)
+        if self.lstm_burn_in != 0 and not recurrent:
+            raise ValueError(f"lstm_burn_in={self.lstm_burn_in} needs an LSTM policy, got {self.policy_class.__name__}")
+        if recurrent:
+            assert isinstance(self.policy_class, type) and issubclass(self.policy_class, ACERLstmPolicy)
+            assert self.replay_buffer_class is not None
+            parameters = inspect.signature(self.replay_buffer_class.__init__).parameters
+            if "lstm_state_shape" not in parameters and not any(p.kind is p.VAR_KEYWORD for p in parameters.values()):
+                raise ValueError(
+                    f"{self.policy_class.__name__} needs a replay buffer that stores LSTM states (lstm_state_shape): "
+                    f"replay_buffer_class={self.replay_buffer_class.__name__} cannot"
+                )
+            self.replay_buffer_kwargs["lstm_state_shape"] = self.policy_class.state_shape(self.policy_kwargs)
+        #: the LSTM state after the last step of every env, whether each env's next step starts an episode, and the
+        #: state the last step was acted from (None for feedforward policies)
+        self._lstm_states: tuple[th.Tensor, th.Tensor] | None = None
+        self._episode_starts: np.ndarray | None = None
+        self._last_lstm_input: np.ndarray | None = None
 
     # ------------------------------------------------------------------ acting and storing
 
@@ -262,13 +302,31 @@ class ACER(OffPolicyAlgorithm):
         # the VecEnv's batch as it is, as in A2C's collect_rollouts (``obs_to_tensor`` also copies and checks the shape)
         obs_tensor = obs_as_tensor(self._last_obs, self.device)
         with th.no_grad():
-            actions, behaviour_stats = self.policy.act(obs_tensor)
+            if isinstance(self.policy, ACERLstmPolicy):
+                actions, behaviour_stats = self._act_recurrent(obs_tensor, n_envs)
+            else:
+                actions, behaviour_stats = self.policy.act(obs_tensor)
         self._last_behaviour_stats = behaviour_stats.cpu().numpy()
         buffer_actions = actions.cpu().numpy()
         if isinstance(self.action_space, spaces.Box):
             clipped = np.clip(buffer_actions, -1.0, 1.0).reshape(n_envs, *self.action_space.shape)
             return self.policy.unscale_action(clipped).astype(self.action_space.dtype), buffer_actions
         return buffer_actions, buffer_actions
+
+    def _act_recurrent(self, obs: TensorObs, n_envs: int) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Act with an LSTM policy: carry each env's state from the previous step (zero where an episode starts) and
+        record the state the step is acted from, which the replay stores with the step.
+
+        :return: actions and behaviour statistics
+        """
+        assert isinstance(self.policy, ACERLstmPolicy)
+        if self._lstm_states is None or self._episode_starts is None:
+            self._lstm_states, self._episode_starts = self.policy.initial_state(n_envs), np.ones(n_envs, dtype=np.float32)
+        starts = th.as_tensor(self._episode_starts, dtype=th.float32, device=self.device)
+        actions, behaviour_stats, state_in, self._lstm_states = self.policy.act_recurrent(obs, self._lstm_states, starts)
+        self._last_lstm_input = self.policy.state_to_stored(state_in).cpu().numpy()  # (n_envs, 2, n_layers, H)
+        return actions, behaviour_stats
 
     def _store_transition(
         self,
@@ -282,8 +340,9 @@ class ACER(OffPolicyAlgorithm):
         # SB3 handles terminal and unnormalised observations; the buffer takes mu from here
         assert isinstance(replay_buffer, TrajectoryReplayBuffer)
         assert self._last_behaviour_stats is not None
-        replay_buffer.record_behaviour(self._last_behaviour_stats)
+        replay_buffer.record_behaviour(self._last_behaviour_stats, self._last_lstm_input)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        self._episode_starts = np.asarray(dones, dtype=np.float32)  # the next step of an env that is done starts anew
 
     def collect_rollouts(
         self,
@@ -317,6 +376,8 @@ class ACER(OffPolicyAlgorithm):
         if env_reset and self.replay_buffer is not None:
             # SB3 resets the env here without an episode end: the stored episodes are cut
             self.replay_buffer.close_episodes()
+        if env_reset:  # and the LSTM starts anew
+            self._lstm_states, self._episode_starts = None, None
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     def learn(
@@ -348,9 +409,14 @@ class ACER(OffPolicyAlgorithm):
         self._update_learning_rate(self.policy.optimizer)
         env = self._vec_normalize_env
         batches = [self.replay_buffer.latest(self.n_steps, env)]
-        if self.replay_ratio > 0 and self.num_timesteps >= self.replay_start:
+        burn_in = self.lstm_burn_in
+        if (
+            self.replay_ratio > 0
+            and self.num_timesteps >= self.replay_start
+            and self.replay_buffer.can_sample(self.n_steps + burn_in)
+        ):
             n_replayed = np.random.poisson(self.replay_ratio)
-            batches += [self.replay_buffer.sample(batch_size, env, self.n_steps) for _ in range(n_replayed)]
+            batches += [self.replay_buffer.sample(batch_size, env, self.n_steps, burn_in) for _ in range(n_replayed)]
         diagnostics = np.mean([self._update(batch) for batch in batches], axis=0)
         self._n_updates += len(batches)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -372,7 +438,7 @@ class ACER(OffPolicyAlgorithm):
         distribution = self.policy.distribution
         n_rows = batch.n_rows
         # One forward pass over the segment, bootstrap and terminal observations (T * B + B + K rows)
-        stats_all, latent_all = self.policy.statistics(batch.observations)
+        stats_all, latent_all = self.policy.batch_statistics(batch)
         stats = stats_all[:n_rows]
         phi = stats.detach()  # the statistics on which g, k and z live
         surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = self._terms(batch, phi, stats_all, latent_all)
@@ -380,7 +446,7 @@ class ACER(OffPolicyAlgorithm):
         entropy = distribution.entropy(phi)
         # g: gradient w.r.t. phi of each state's objective truncated + correction + ent_coef * entropy
         g = surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)  # (T * B, p)
-        average_stats = self.policy.average_statistics(batch.segment_observations)
+        average_stats = self.policy.batch_average_statistics(batch)
         kl = distribution.kl(average_stats, phi)
         if self.trust_region:
             k = distribution.kl_gradient(average_stats, phi)  # (T * B, p)
@@ -573,7 +639,14 @@ class ACER(OffPolicyAlgorithm):
             buffer.close_episodes()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_last_behaviour_stats", "_terms"]
+        return [
+            *super()._excluded_save_params(),
+            "_last_behaviour_stats",
+            "_terms",
+            "_lstm_states",
+            "_episode_starts",
+            "_last_lstm_input",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

@@ -46,6 +46,10 @@ class TrajectorySamples(NamedTuple):
     truncated: th.Tensor  # (T, B) 1.0 where the episode was cut (time limit, learn() seam) at t
     behaviour_stats: th.Tensor  # (T, B, p_mu)
     truncated_index: th.Tensor  # (K,) flat indices t * B + b of the truncated steps
+    # recurrent policies only (a buffer with ``lstm_state_shape``), over the window of L burn-in steps then T steps:
+    lstm_states: th.Tensor | None = None  # (B, 2, n_layers, H) the stored acting state of each window's first step
+    episode_starts: th.Tensor | None = None  # (L + T, B) 1.0 where a step starts an episode (0 at the window's start)
+    burn_in_observations: TensorObs | None = None  # L * B rows (l * B + b) of the burn-in steps, or None if L = 0
 
     @property
     def n_rows(self) -> int:
@@ -124,6 +128,8 @@ class TrajectoryReplayBuffer(ReplayBuffer):
     :param handle_timeout_termination: Must be True: truncations are always bootstrapped
     :param behaviour_dim: Number of mu statistics per step (log-probabilities of every discrete
         action, or a Gaussian mean and log-std); by default derived from the action space
+    :param lstm_state_shape: Shape of the recurrent state stored with every step (the state the step was acted from),
+        ``(2, n_lstm_layers, lstm_hidden_size)`` for ACER's LSTM policies; None stores no state
     """
 
     def __init__(
@@ -136,6 +142,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
         behaviour_dim: int | None = None,
+        lstm_state_shape: tuple[int, ...] | None = None,
     ) -> None:
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage=True is not supported: it loses terminal observations")
@@ -157,20 +164,28 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         self.terminated = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
         self.truncated = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
         self.behaviour_stats = np.zeros((self.buffer_size, self.n_envs, behaviour_dim), dtype=np.float32)
+        self.lstm_state_shape = None if lstm_state_shape is None else tuple(int(n) for n in lstm_state_shape)
+        #: the recurrent state each step was acted from, (buffer_size, n_envs, *lstm_state_shape), or None
+        self.lstm_states: np.ndarray | None = None
+        if self.lstm_state_shape is not None:
+            self.lstm_states = np.zeros((self.buffer_size, self.n_envs, *self.lstm_state_shape), dtype=np.float32)
+        self._pending_lstm_states: np.ndarray | None = None
         #: the observation after the newest step of each env (becomes the next row)
         self.next_observation: Obs = self._empty_obs((self.n_envs,))
         #: terminal observations of truncated steps, keyed by (row, env)
         self.terminal_observations: dict[tuple[int, int], Obs] = {}
         self._pending_behaviour_stats: np.ndarray | None = None
 
-    def record_behaviour(self, behaviour_stats: np.ndarray) -> None:
+    def record_behaviour(self, behaviour_stats: np.ndarray, lstm_states: np.ndarray | None = None) -> None:
         """
         Record mu of the step about to be added, for an ``add()`` call without ``behaviour_stats``
         (SB3's ``_store_transition`` calls ``add`` with the ReplayBuffer signature).
 
         :param behaviour_stats: ``(n_envs, behaviour_dim)``
+        :param lstm_states: the recurrent states the step was acted from, ``(n_envs, *lstm_state_shape)``
         """
         self._pending_behaviour_stats = behaviour_stats
+        self._pending_lstm_states = lstm_states
 
     def _allocate_observations(self) -> None:
         """Allocate the storage of the step observations: one full observation per step and env."""
@@ -239,6 +254,12 @@ class TrajectoryReplayBuffer(ReplayBuffer):
                 "TrajectoryReplayBuffer.add needs behaviour_stats (the acting policy mu): pass it or record_behaviour() first"
             )
         behaviour_stats = np.asarray(behaviour_stats, dtype=np.float32).reshape(self.n_envs, self.behaviour_dim)
+        lstm_states, self._pending_lstm_states = self._pending_lstm_states, None
+        if (lstm_states is None) != (self.lstm_states is None):
+            raise ValueError(
+                f"TrajectoryReplayBuffer with lstm_state_shape={self.lstm_state_shape} got "
+                f"{'no' if lstm_states is None else 'an'} LSTM state with the step (record_behaviour(mu, lstm_states))"
+            )
         # checked before anything is written: a step with a NaN or inf leaves the buffer as it was
         _check_finite({"observation": obs, "next observation": next_obs, "reward": reward, "mu": behaviour_stats}, self.n_envs)
         row = self.pos
@@ -250,6 +271,8 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         self.terminated[row] = done & ~truncated
         self.truncated[row] = truncated
         self.behaviour_stats[row] = behaviour_stats
+        if self.lstm_states is not None:
+            self.lstm_states[row] = np.asarray(lstm_states, dtype=np.float32).reshape(self.lstm_states.shape[1:])
         if self.terminal_observations:  # the overwritten row's terminal observations go with it
             for env_idx in range(self.n_envs):
                 self.terminal_observations.pop((row, env_idx), None)
@@ -303,23 +326,30 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         return self.size() >= n_steps
 
     def sample(  # type: ignore[override]
-        self, batch_size: int, env: VecNormalize | None = None, n_steps: int = 1
+        self, batch_size: int, env: VecNormalize | None = None, n_steps: int = 1, burn_in: int = 0
     ) -> TrajectorySamples:
         """
         Sample ``batch_size`` segments of ``n_steps`` consecutive steps of one env each, uniformly
-        over the segments that do not cross the write pointer.
+        over the segments that do not cross the write pointer (with their ``burn_in`` steps before them).
 
         :param batch_size: number of segments ``B``
         :param env: VecNormalize to normalise observations and rewards with
         :param n_steps: segment length ``T``
+        :param burn_in: number ``L`` of steps before each segment whose observations come with it (recurrent
+            policies: the stored state is that of the first burn-in step)
         :return: the segments
         """
-        if not self.can_sample(n_steps):
-            raise ValueError(f"Cannot sample segments of n_steps={n_steps}: only {self.size()} steps per env stored")
+        if burn_in < 0 or (burn_in > 0 and self.lstm_states is None):
+            raise ValueError(f"burn_in={burn_in} needs a buffer that stores LSTM states and burn_in >= 0")
+        if not self.can_sample(n_steps + burn_in):
+            raise ValueError(
+                f"Cannot sample segments of n_steps={n_steps} (burn_in={burn_in}): only {self.size()} steps per env stored"
+            )
         oldest = self.pos if self.full else 0
-        starts = (oldest + np.random.randint(0, self.size() - n_steps + 1, size=batch_size)) % self.buffer_size
+        window_starts = oldest + np.random.randint(0, self.size() - n_steps - burn_in + 1, size=batch_size)
+        starts = (window_starts + burn_in) % self.buffer_size
         env_indices = np.random.randint(0, self.n_envs, size=batch_size)
-        return self._get_segments(starts, env_indices, n_steps, env)
+        return self._get_segments(starts, env_indices, n_steps, env, burn_in)
 
     def latest(self, n_steps: int, env: VecNormalize | None = None) -> TrajectorySamples:
         """
@@ -335,7 +365,7 @@ class TrajectoryReplayBuffer(ReplayBuffer):
         return self._get_segments(starts, np.arange(self.n_envs), n_steps, env)
 
     def _get_segments(  # type: ignore[override]
-        self, starts: np.ndarray, env_indices: np.ndarray, n_steps: int, env: VecNormalize | None
+        self, starts: np.ndarray, env_indices: np.ndarray, n_steps: int, env: VecNormalize | None, burn_in: int = 0
     ) -> TrajectorySamples:
         # (T, 1) + (1, B) -> (T, B) rows of the segment steps
         rows = (starts[None, :] + np.arange(n_steps)[:, None]) % self.buffer_size
@@ -385,6 +415,31 @@ class TrajectoryReplayBuffer(ReplayBuffer):
             truncated=steps[..., 2],
             behaviour_stats=steps[..., 3 : 3 + n_behaviour],
             truncated_index=self._as_tensor(trunc_t * n_seg + trunc_b),
+            **self._recurrent_window(starts, env_indices, n_steps, env, burn_in),
+        )
+
+    def _recurrent_window(
+        self, starts: np.ndarray, env_indices: np.ndarray, n_steps: int, env: VecNormalize | None, burn_in: int
+    ) -> dict[str, Any]:
+        """The stored states, episode starts and burn-in observations of the segments' windows (recurrent policies)."""
+        if self.lstm_states is None:
+            return {}
+        # (L + T, 1) + (1, B) -> (L + T, B) rows of the window: the burn-in steps, then the segment steps
+        rows = (starts[None, :] - burn_in + np.arange(burn_in + n_steps)[:, None]) % self.buffer_size
+        envs = np.broadcast_to(env_indices[None, :], rows.shape)
+        ended = np.clip(self.terminated[rows, envs] + self.truncated[rows, envs], 0.0, 1.0)
+        episode_starts = np.zeros_like(ended)
+        episode_starts[1:] = ended[:-1]  # a step after an episode end starts one; the first step's state is stored
+        burn_in_obs = None
+        if burn_in > 0:  # (L, B) -> L * B rows, time-major
+            burn_in_obs = self._normalize_obs(
+                self._observations_at(rows[:burn_in].reshape(-1), envs[:burn_in].reshape(-1)), env
+            )
+            burn_in_obs = _map_obs(self._as_tensor, burn_in_obs)
+        return dict(
+            lstm_states=self._as_tensor(self.lstm_states[rows[0], env_indices]),
+            episode_starts=self._as_tensor(episode_starts),
+            burn_in_observations=burn_in_obs,
         )
 
     def _as_tensor(self, array: np.ndarray) -> th.Tensor:
@@ -423,12 +478,13 @@ def check_replay_buffer(
     if mismatches:
         raise ValueError(f"The replay buffer in {source} does not fit this model: it has {'; '.join(mismatches)}")
     steps = (buffer.buffer_size, buffer.n_envs)
-    arrays = {
+    arrays: dict[str, Any] = {
         "actions": buffer.actions,
         "rewards": buffer.rewards,
         "terminated": buffer.terminated,
         "truncated": buffer.truncated,
         "behaviour_stats": buffer.behaviour_stats,
+        **({} if getattr(buffer, "lstm_states", None) is None else {"lstm_states": buffer.lstm_states}),
     }
     damaged = [f"{name} {np.shape(array)}" for name, array in arrays.items() if np.shape(array)[:2] != steps]
     if not 0 <= buffer.pos < buffer.buffer_size:

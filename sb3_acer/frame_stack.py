@@ -82,6 +82,7 @@ class FrameStackTrajectoryReplayBuffer(TrajectoryReplayBuffer):
         observation, and raise a ``ValueError`` (storing nothing) if not: the env does not stack frames as
         ``VecFrameStack`` does, ``stack_axis`` is wrong, or the env was reset without ``close_episodes()``.
         Costs one rebuild of ``n_envs`` stacks per step
+    :param lstm_state_shape: Shape of the recurrent state stored with every step (LSTM policies), or None
     """
 
     def __init__(
@@ -97,6 +98,7 @@ class FrameStackTrajectoryReplayBuffer(TrajectoryReplayBuffer):
         n_stack: int | None = None,
         stack_axis: StackAxis = "last",
         check_stacks: bool = True,
+        lstm_state_shape: tuple[int, ...] | None = None,
     ) -> None:
         if n_stack is None or int(n_stack) < 1:
             raise ValueError(f"FrameStackTrajectoryReplayBuffer needs n_stack >= 1 (VecFrameStack's n_stack), got {n_stack}")
@@ -116,6 +118,7 @@ class FrameStackTrajectoryReplayBuffer(TrajectoryReplayBuffer):
             optimize_memory_usage=optimize_memory_usage,
             handle_timeout_termination=handle_timeout_termination,
             behaviour_dim=behaviour_dim,
+            lstm_state_shape=lstm_state_shape,
         )
 
     def _check_layout(self, observation_space: spaces.Space, stack_axis: StackAxis) -> str | dict[str, str]:

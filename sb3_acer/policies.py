@@ -31,6 +31,7 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_acer.buffers import TrajectorySamples
 from sb3_acer.critics import QCritic, StochasticDuelingCritic
 from sb3_acer.distributions import ACERDistribution, make_distribution
 
@@ -50,6 +51,7 @@ class AveragePolicy(nn.Module):
     :param policy_net: the online policy MLP (copied)
     :param action_net: the online output layer (copied)
     :param log_std: the online log-std parameter (copied), or None for discrete actions
+    :param lstm: the online LSTM of a recurrent policy (copied), or None
     """
 
     def __init__(
@@ -58,9 +60,11 @@ class AveragePolicy(nn.Module):
         policy_net: nn.Module,
         action_net: nn.Module,
         log_std: nn.Parameter | None,
+        lstm: nn.LSTM | None = None,
     ) -> None:
         super().__init__()
         self.features_extractor = copy.deepcopy(features_extractor)
+        self.lstm = None if lstm is None else copy.deepcopy(lstm)
         self.policy_net = copy.deepcopy(policy_net)
         self.action_net = copy.deepcopy(action_net)
         self.log_std = None if log_std is None else nn.Parameter(log_std.detach().clone())
@@ -157,11 +161,21 @@ class ACERPolicy(BasePolicy):
         self.action_dim = int(action_space.n) if isinstance(action_space, spaces.Discrete) else get_action_dim(action_space)
         self._build(lr_schedule)
 
+    def _build_recurrence(self, features_dim: int) -> int:
+        """
+        Build the layers between the features extractor and the MLPs: none here (recurrent policies add an LSTM).
+
+        :param features_dim: size of the features
+        :return: size of the MLPs' input
+        """
+        return features_dim
+
     def _build(self, lr_schedule: Schedule) -> None:
         self.features_extractor = self.make_features_extractor()
-        self.mlp_extractor = MlpExtractor(
-            self.features_extractor.features_dim, net_arch=self.net_arch, activation_fn=self.activation_fn
-        )
+        #: the LSTM between the features extractor and the MLPs of a recurrent policy (:mod:`sb3_acer.recurrent`)
+        self.lstm: nn.LSTM | None = None
+        latent_dim = self._build_recurrence(self.features_extractor.features_dim)
+        self.mlp_extractor = MlpExtractor(latent_dim, net_arch=self.net_arch, activation_fn=self.activation_fn)
         latent_pi, latent_vf = self.mlp_extractor.latent_dim_pi, self.mlp_extractor.latent_dim_vf
         self.action_net = nn.Linear(latent_pi, self.action_dim)  # logits, or the Gaussian mean
         self.log_std: nn.Parameter | None = None
@@ -179,7 +193,7 @@ class ACERPolicy(BasePolicy):
             for module, gain in gains.items():
                 module.apply(partial(self.init_weights, gain=gain))
         self.average_policy = AveragePolicy(
-            self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std
+            self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std, self.lstm
         )
         # built once: ``load_state_dict`` updates these tensors in place, ``_apply`` (``.to(device)``) rebuilds the list
         self._average_pairs = self._policy_head_parameters()
@@ -255,6 +269,24 @@ class ACERPolicy(BasePolicy):
             features = self.extract_features(obs, average.features_extractor)
             return self.distribution.statistics(average.action_net(average.policy_net(features)), average.log_std)
 
+    def batch_statistics(self, batch: TrajectorySamples) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :meth:`statistics` of every row of a batch (segment steps, bootstrap and terminal observations).
+
+        :param batch: the batch
+        :return: ``phi`` ``(T * B + B + K, p)`` and the critic latent
+        """
+        return self.statistics(batch.observations)
+
+    def batch_average_statistics(self, batch: TrajectorySamples) -> th.Tensor:
+        """
+        :meth:`average_statistics` of the segment steps of a batch.
+
+        :param batch: the batch
+        :return: ``phi_avg``, ``(T * B, p)``
+        """
+        return self.average_statistics(batch.segment_observations)
+
     # ------------------------------------------------------------------ acting
 
     def act(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor]:
@@ -301,9 +333,14 @@ class ACERPolicy(BasePolicy):
             return [*params, *([] if log_std is None else [log_std]), *buffers]
 
         avg = self.average_policy
-        online = tensors([self.features_extractor, self.mlp_extractor.policy_net, self.action_net], self.log_std)
+        online_modules = [self.features_extractor, self.mlp_extractor.policy_net, self.action_net]
+        average_modules = [avg.features_extractor, avg.policy_net, avg.action_net]
+        if self.lstm is not None and avg.lstm is not None:
+            online_modules.append(self.lstm)
+            average_modules.append(avg.lstm)
+        online = tensors(online_modules, self.log_std)
         # same order as ``online`` (``parameters()`` would list avg.log_std, a direct parameter, first)
-        average = tensors([avg.features_extractor, avg.policy_net, avg.action_net], avg.log_std)
+        average = tensors(average_modules, avg.log_std)
         return average, online
 
 

@@ -40,6 +40,7 @@ def check_arguments(
     n_sdn_samples: int,
     action_noise: ActionNoise | None,
     buffer_size: int,
+    lstm_burn_in: int = 0,
 ) -> None:
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
@@ -50,6 +51,10 @@ def check_arguments(
         ),
         (np.isfinite(replay_ratio) and replay_ratio >= 0, f"replay_ratio must be >= 0, got {replay_ratio!r}"),
         (replay_start >= 0, f"replay_start must be >= 0, got {replay_start!r}"),
+        (
+            isinstance(lstm_burn_in, (int, np.integer)) and lstm_burn_in >= 0,
+            f"lstm_burn_in must be an integer >= 0, got {lstm_burn_in!r}",
+        ),
         (
             isinstance(buffer_size, (int, np.integer)) and buffer_size >= 1,
             f"buffer_size must be an integer >= 1, got {buffer_size!r}",

@@ -342,7 +342,7 @@ def main() -> int:
             raise RuntimeError(f"the fast suite fails without any mutant: {_first_failure(out)}")
         for mutant in mutants:
             target = work / mutant.path
-            source = (ROOT / mutant.path).read_text()
+            source = target.read_text()  # the copy's own file: the working tree may change while the check runs
             n_found = source.count(mutant.original)
             if n_found != 1:
                 raise ValueError(f"{mutant.name}: the original text occurs {n_found} times in {mutant.path}, not once")

@@ -185,7 +185,7 @@ def _projection(g: th.Tensor, k: th.Tensor, delta: float) -> th.Tensor:
 
 
 def _double_batch(batch: TrajectorySamples) -> TrajectorySamples:
-    return TrajectorySamples(*(t.double() if t.is_floating_point() else t for t in batch))
+    return TrajectorySamples(*(t.double() if isinstance(t, th.Tensor) and t.is_floating_point() else t for t in batch))
 
 
 def reference_gradients(
