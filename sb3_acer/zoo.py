@@ -723,7 +723,8 @@ def acer_experiment_manager_class() -> type[ExperimentManager]:
 # rl-zoo3's extension points are its registries (ALGOS, HYPERPARAMS_SAMPLER, HYPERPARAMS_CONVERTER) and the methods of
 # ExperimentManager, which a subclass overrides. Two things this module needs have none; each is one function below,
 # written against rl-zoo3 RL_ZOO3_CHECKED_VERSION. rl_zoo3_assumptions_broken() lists what they assume that no longer
-# holds: tests/test_zoo.py asserts it is empty (and tests the behaviour of both), zoo_train refuses to run without it.
+# holds: tests/test_zoo.py asserts it is empty (and tests the behaviour of both), and each workaround refuses to run
+# (RuntimeError naming both versions) where its assumptions are broken.
 
 #: The rl-zoo3 release the workarounds below were written against
 RL_ZOO3_CHECKED_VERSION = "2.9.2"
@@ -756,9 +757,13 @@ def rl_zoo3_assumptions_broken() -> list[str]:
     return broken
 
 
-def _check_rl_zoo3() -> None:
-    """Raise if the installed rl-zoo3 breaks an assumption of :func:`rl_zoo3_assumptions_broken`."""
-    broken = rl_zoo3_assumptions_broken()
+def _check_rl_zoo3(*workarounds: str) -> None:
+    """
+    Raise if the installed rl-zoo3 breaks an assumption of these workarounds (see :func:`rl_zoo3_assumptions_broken`).
+
+    :param workarounds: names of the functions that rely on the assumptions
+    """
+    broken = [line for line in rl_zoo3_assumptions_broken() if line.split(":", 1)[0] in workarounds]
     if broken:
         import rl_zoo3
 
@@ -781,7 +786,7 @@ def _rl_zoo3_train_with_manager(manager_class: type[ExperimentManager]) -> Itera
     """
     import rl_zoo3.train
 
-    _check_rl_zoo3()
+    _check_rl_zoo3("_rl_zoo3_train_with_manager", "experiment_manager")
     original = rl_zoo3.train.ExperimentManager  # type: ignore[attr-defined]
     rl_zoo3.train.ExperimentManager = manager_class  # type: ignore[attr-defined, misc]
     try:
@@ -828,6 +833,7 @@ def _with_n_envs_drawn_per_trial(base: type[ExperimentManager]) -> type[Experime
         def objective(self, trial: optuna.Trial) -> float:
             if self.algo != ALGO_NAME:
                 return super().objective(trial)
+            _check_rl_zoo3("_with_n_envs_drawn_per_trial")
             if self.sample_n_envs:
                 self._trial_state.n_envs = suggest_n_envs(trial)
             _trial_context.policy_kwargs = self._hyperparams.get("policy_kwargs")

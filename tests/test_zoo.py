@@ -123,6 +123,28 @@ def test_rl_zoo3_internals_the_workarounds_rely_on() -> None:
     assert broken == [], f"rl-zoo3 {rl_zoo3.__version__} (workarounds written for {RL_ZOO3_CHECKED_VERSION}): {broken}"
 
 
+def test_a_changed_rl_zoo3_is_detected_and_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A train() that no longer builds the global ExperimentManager is reported, and zoo_train then refuses to run."""
+    import rl_zoo3.train
+
+    from sb3_acer import zoo
+
+    def train() -> None:  # builds its manager some other way
+        pass
+
+    monkeypatch.setattr(rl_zoo3.train, "train", train)
+    broken = rl_zoo3_assumptions_broken()
+    assert [line.split(":")[0] for line in broken] == ["_rl_zoo3_train_with_manager", "experiment_manager"]
+    with pytest.raises(RuntimeError, match=r"rl-zoo3 2\.9\.2 that rl-zoo3 .* changed: _rl_zoo3_train_with_manager"):
+        zoo_train(["--env", "CartPole-v1", "-n", "10"])
+    # a broken assumption of the n_envs workaround stops tuning, not training
+    monkeypatch.undo()
+    monkeypatch.setattr(zoo, "rl_zoo3_assumptions_broken", lambda: ["_with_n_envs_drawn_per_trial: changed"])
+    zoo._check_rl_zoo3("_rl_zoo3_train_with_manager", "experiment_manager")
+    with pytest.raises(RuntimeError, match="_with_n_envs_drawn_per_trial: changed"):
+        zoo._check_rl_zoo3("_with_n_envs_drawn_per_trial")
+
+
 def test_zoo_train_runs_the_acer_manager_and_restores_rl_zoo3(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """zoo_train runs rl-zoo3's train() with the ACER manager, and leaves rl_zoo3.train as it found it."""
     import rl_zoo3.exp_manager
