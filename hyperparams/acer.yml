@@ -183,3 +183,34 @@ PointMaze_UMaze-v3:
   ent_coef: 0.001
   monitor_kwargs: "dict(info_keywords=('success',))"
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
+
+# ---------------------------------------------------------------- recurrent (LSTM) policies
+# Velocity-masked classic control (rl-zoo3 registers these envs: position and angle only, so a memory is needed).
+# Observations and rewards are normalised (VecNormalize): without it the LSTM critic did not learn on
+# CartPoleNoVel-v1 (explained variance about 0 and a random-level return after 20k steps, 1 seed).
+
+# untuned starting point
+CartPoleNoVel-v1:
+  normalize: true
+  n_envs: 8
+  n_timesteps: !!float 1e5
+  policy: 'MlpLstmPolicy'
+  learning_rate: !!float 1e-3
+  n_steps: 5
+  buffer_size: 10000
+  replay_ratio: 8
+  replay_start: 500
+  policy_kwargs: "dict(lstm_hidden_size=64, net_arch=[64])"
+
+# untuned starting point
+PendulumNoVel-v1:
+  normalize: true
+  n_envs: 2
+  n_timesteps: !!float 1e5
+  policy: 'MlpLstmPolicy'
+  n_steps: 5
+  buffer_size: 20000
+  batch_size: 16
+  replay_ratio: 8
+  gamma: 0.95
+  policy_kwargs: "dict(lstm_hidden_size=64, net_arch=[64])"

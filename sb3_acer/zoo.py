@@ -119,7 +119,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     Draws the learning rate, trajectory length ``n_steps``, replayed batch size (segments),
     replay ratio, replay capacity, truncation constant ``c``, trust-region radius ``delta``,
     average-network decay ``alpha``, entropy and Q coefficients, discount, network size and
-    activation, and (Box actions, ``n_actions > 0``) the initial log-std. ``n_envs`` is drawn by the
+    activation, (Box actions, ``n_actions > 0``) the initial log-std, and (LSTM policies, in the manager of
+    :func:`zoo_train`) ``lstm_hidden_size``. ``n_envs`` is drawn by the
     experiment manager that :func:`zoo_train` runs (see :func:`suggest_n_envs`); here it is given.
 
     Sampled ``policy_kwargs`` are merged into the ``policy_kwargs`` of the YAML entry when the
@@ -151,6 +152,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     }
     if n_actions > 0:
         sampled["log_std_init"] = trial.suggest_float("log_std_init", -3.0, 0.5)
+    if _is_recurrent(getattr(_trial_context, "policy", None)):
+        sampled["lstm_hidden_size"] = trial.suggest_categorical("lstm_hidden_size", [16, 32, 64, 128, 256])
 
     hyperparams = convert_acer_params(sampled)
     # Display the true values in the study
@@ -163,13 +166,24 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     return hyperparams
 
 
+def _is_recurrent(policy: Any) -> bool:
+    """Whether a YAML entry's ``policy`` (a name or a class) is one of ACER's LSTM policies."""
+    from sb3_acer.recurrent import ACERLstmPolicy
+
+    if isinstance(policy, str):
+        from sb3_acer import ACER
+
+        policy = ACER.policy_aliases.get(policy)
+    return isinstance(policy, type) and issubclass(policy, ACERLstmPolicy)
+
+
 def convert_acer_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     """
     Convert sampled values (``trial.params``) into ACER hyperparameters, as rl-zoo3's converters do.
 
     ``one_minus_gamma`` and ``one_minus_average_decay`` become ``gamma`` and ``average_decay``;
     ``net_arch`` (a name of :data:`NET_ARCHS`), ``activation_fn`` (a name of
-    :data:`ACTIVATION_FNS`) and ``log_std_init`` go into ``policy_kwargs``; every other key
+    :data:`ACTIVATION_FNS`), ``log_std_init`` and ``lstm_hidden_size`` go into ``policy_kwargs``; every other key
     (``n_envs`` included, which the zoo reads from the hyperparameters) is kept as is.
 
     :param sampled_params: the sampled values
@@ -190,6 +204,8 @@ def convert_acer_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
         policy_kwargs["activation_fn"] = getattr(nn, ACTIVATION_FNS[hyperparams.pop("activation_fn")])
     if "log_std_init" in hyperparams:
         policy_kwargs["log_std_init"] = hyperparams.pop("log_std_init")
+    if "lstm_hidden_size" in hyperparams:
+        policy_kwargs["lstm_hidden_size"] = hyperparams.pop("lstm_hidden_size")
     if policy_kwargs:
         hyperparams["policy_kwargs"] = policy_kwargs
     return hyperparams
@@ -837,11 +853,13 @@ def _with_n_envs_drawn_per_trial(base: type[ExperimentManager]) -> type[Experime
             if self.sample_n_envs:
                 self._trial_state.n_envs = suggest_n_envs(trial)
             _trial_context.policy_kwargs = self._hyperparams.get("policy_kwargs")
+            _trial_context.policy = self._hyperparams.get("policy")
             try:
                 return super().objective(trial)
             finally:
                 self._trial_state.n_envs = None
                 _trial_context.policy_kwargs = None
+                _trial_context.policy = None
 
     ACERExperimentManager.__qualname__ = ACERExperimentManager.__name__
     return ACERExperimentManager

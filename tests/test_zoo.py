@@ -50,6 +50,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TRAIN = ROOT / "scripts" / "train.py"
 ENJOY = ROOT / "scripts" / "enjoy.py"
 CONFIG = ROOT / "hyperparams" / "acer.yml"
+LSTM_CONFIG = ROOT / "hyperparams" / "acer_lstm.yml"
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # Fast CartPole settings on top of the YAML entry
 FAST = ["-params", "replay_start:200", "buffer_size:4000"]
@@ -228,7 +229,9 @@ def test_sampled_params_build_acer(env_id: str) -> None:
         study.tell(trial, 0.0)
 
 
-def _manager(tmp_path: Path, env_id: str, n_timesteps: int, optimize: bool, hyperparams: dict[str, Any]) -> Any:
+def _manager(
+    tmp_path: Path, env_id: str, n_timesteps: int, optimize: bool, hyperparams: dict[str, Any], config: Path = CONFIG
+) -> Any:
     """The experiment manager for ACER that zoo_train runs, in this process."""
     register_acer()
     manager_class = acer_experiment_manager_class()
@@ -247,7 +250,7 @@ def _manager(tmp_path: Path, env_id: str, n_timesteps: int, optimize: bool, hype
         log_interval=-1,
         verbose=0,
         device="cpu",
-        config=str(CONFIG),
+        config=str(config),
     )
 
 
@@ -279,8 +282,10 @@ def test_trials_draw_n_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
 
 
 def _yaml_cases() -> list[Any]:
-    with open(CONFIG) as file:
-        entries = yaml.safe_load(file)
+    entries = {}
+    for config in (CONFIG, LSTM_CONFIG):
+        with open(config) as file:
+            entries.update({(config, key): entry for key, entry in yaml.safe_load(file).items()})
     needs = {
         "LunarLander": "Box2D",
         "Cheetah": "mujoco",
@@ -292,11 +297,11 @@ def _yaml_cases() -> list[Any]:
         "atari": "ale_py",
     }
     cases = []
-    for key in entries:
+    for config, key in entries:
         module = next((module for part, module in needs.items() if part in key), None)
         missing = module is not None and importlib.util.find_spec(module) is None
         marks = [pytest.mark.skipif(missing, reason=f"{module} is not installed")]
-        cases.append(pytest.param(key, marks=marks, id=key))
+        cases.append(pytest.param(config, key, marks=marks, id=f"{config.stem}:{key}"))
     return cases
 
 
@@ -307,25 +312,30 @@ def test_yaml_entries() -> None:
     entries = yaml.safe_load(text)
     expected = {"CartPole-v1", "Acrobot-v1", "LunarLander-v3", "MountainCar-v0", "atari", "Pendulum-v1"}
     expected |= {"LunarLanderContinuous-v3", "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"}
-    expected |= {"PointMaze_UMaze-v3"}
+    expected |= {"PointMaze_UMaze-v3", "CartPoleNoVel-v1", "PendulumNoVel-v1"}
     assert set(entries) == expected
     assert text.count("# untuned starting point") + text.count("# Tuned") == len(entries)
     assert entries["atari"]["policy"] == "CnnPolicy" and entries["atari"]["frame_stack"] == 4
     assert entries["PointMaze_UMaze-v3"]["policy"] == "MultiInputPolicy"
+    assert entries["CartPoleNoVel-v1"]["policy"] == entries["PendulumNoVel-v1"]["policy"] == "MlpLstmPolicy"
+    with open(LSTM_CONFIG) as file:
+        lstm_entries = yaml.safe_load(file)
+    assert set(lstm_entries) == {"atari"} and lstm_entries["atari"]["policy"] == "CnnLstmPolicy"
 
 
-@pytest.mark.parametrize("key", _yaml_cases())
-def test_yaml_entry_trains(key: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("config, key", _yaml_cases())
+def test_yaml_entry_trains(config: Path, key: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each entry builds its envs and model through the zoo and makes on-policy and replayed updates."""
     monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working folder
-    with open(CONFIG) as file:
+    with open(config) as file:
         entry = yaml.safe_load(file)[key]
     n_timesteps = 3 * entry.get("n_envs", 1) * entry.get("n_steps", 20)  # three train() calls
     env_id = "PongNoFrameskip-v4" if key == "atari" else key
     _import_env_packages(env_id)
-    manager = _manager(tmp_path, env_id, n_timesteps, False, {"replay_start": 0})
+    manager = _manager(tmp_path, env_id, n_timesteps, False, {"replay_start": 0}, config)
     model, _ = manager.setup_experiment()
     assert isinstance(model, ACER) and model.n_envs == entry.get("n_envs", 1)
+    assert type(model.policy).__name__.endswith("LstmPolicy") == ("Lstm" in entry["policy"])
     manager.learn(model)
     assert model.num_timesteps == n_timesteps
     assert model._n_updates > 3  # replayed updates too
@@ -555,3 +565,22 @@ def test_atari_entry_trains_pong(tmp_path: Path) -> None:
     assert "Saving to" in output
     model = ACER.load(tmp_path / "logs" / "acer" / "PongNoFrameskip-v4_1" / "PongNoFrameskip-v4.zip")
     assert model.num_timesteps >= 20000
+
+
+def test_sampler_tunes_lstm_hidden_size_for_lstm_policies() -> None:
+    """In a trial of an LSTM entry the sampler draws lstm_hidden_size into policy_kwargs; for the others it does not."""
+    from sb3_acer import zoo
+
+    params = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
+    params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
+    params.update(ent_coef=0.01, q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", lstm_hidden_size=32)
+    zoo._trial_context.policy = "MlpLstmPolicy"
+    try:
+        recurrent = zoo.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})
+    finally:
+        zoo._trial_context.policy = None
+    feedforward = zoo.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})
+    assert recurrent["policy_kwargs"]["lstm_hidden_size"] == 32
+    assert "lstm_hidden_size" not in feedforward["policy_kwargs"]
+    model = ACER("MlpLstmPolicy", "CartPole-v1", **{**recurrent, "gamma": recurrent["gamma"]})
+    assert model.policy.lstm_hidden_size == 32
