@@ -3,7 +3,8 @@ Mutation check of ACER's update wiring: plant single-line breakages, one at a ti
 
 Every mutant below is a change an adversary would make to the update (a swapped argument, a dropped term, a wrong
 detach, sign or index, an off-by-one in a segment). Each is applied to a copy of the package in a temporary folder,
-then ``tests/test_wiring.py`` runs on it and, if that passes, the whole fast suite: a mutant is *caught* when some
+then the wiring tests (``tests/test_wiring.py``, ``tests/test_recurrent.py``) run on it and, if they pass, the whole
+fast suite: a mutant is *caught* when some
 test fails. The check fails (exit code 1) if any mutant survives, and stops if the fast suite does not pass unmutated.
 
     python scripts/mutation_check.py                 # every mutant, report in docs/mutation_report.md
@@ -22,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+#: the tests of what train() feeds each piece, run first on every mutant (then the whole fast suite if they pass)
+FIRST_STAGE = ["tests/test_wiring.py", "tests/test_recurrent.py"]
 
 
 @dataclass(frozen=True)
@@ -288,6 +291,56 @@ MUTANTS = [
         "        self.terminated[row] = done\n",
         "truncations stored as terminations too",
     ),
+    # ---------------------------------------------------------------- recurrent.py, the LSTM wiring
+    Mutant(
+        "M37",
+        "sb3_acer/recurrent.py",
+        "        output, state = lstm(features[step : step + 1], (state[0] * keep, state[1] * keep))\n",
+        "        output, state = lstm(features[step : step + 1], state)\n",
+        "LSTM state not reset at episode starts inside a segment",
+    ),
+    Mutant(
+        "M38",
+        "sb3_acer/acer.py",
+        "        self._last_lstm_input = self.policy.state_to_stored(state_in).cpu().numpy()",
+        "        self._last_lstm_input = self.policy.state_to_stored(self._lstm_states).cpu().numpy()",
+        "the replay stores the state after the step instead of the state it was acted from",
+    ),
+    Mutant(
+        "M39",
+        "sb3_acer/recurrent.py",
+        "            state = self._window_start_state(average.lstm, average.features_extractor, batch)",
+        "            state = self._window_start_state(self.lstm, self.features_extractor, batch)",
+        "the average network burns in with the online weights",
+    ),
+    Mutant(
+        "M40",
+        "sb3_acer/recurrent.py",
+        "outputs, _, _ = unroll(average.lstm, features.view(n_steps, n_seg, -1)",
+        "outputs, _, _ = unroll(self.lstm, features.view(n_steps, n_seg, -1)",
+        "the KL target unrolled with the online LSTM instead of the average network's own",
+    ),
+    Mutant(
+        "M41",
+        "sb3_acer/buffers.py",
+        "        episode_starts[1:] = ended[:-1]",
+        "        episode_starts[1:] = ended[1:]",
+        "episode starts of a replayed window off by one step",
+    ),
+    Mutant(
+        "M42",
+        "sb3_acer/recurrent.py",
+        "                _, state, _ = unroll(lstm, features, batch.episode_starts[:n_burn_in], state)",
+        "                pass",
+        "the burn-in steps ignored (the stored state of the window's first step used for the segment)",
+    ),
+    Mutant(
+        "M43",
+        "sb3_acer/acer.py",
+        "        self._episode_starts = np.asarray(dones, dtype=np.float32)",
+        "        self._episode_starts = np.zeros_like(np.asarray(dones, dtype=np.float32))",
+        "acting never resets the LSTM state at episode starts",
+    ),
     Mutant(
         "M35",
         "sb3_acer/policies.py",
@@ -348,8 +401,8 @@ def main() -> int:
                 raise ValueError(f"{mutant.name}: the original text occurs {n_found} times in {mutant.path}, not once")
             target.write_text(source.replace(mutant.original, mutant.mutated))
             start = time.perf_counter()
-            caught, out = _run([*pytest, "tests/test_wiring.py"], work, 600)
-            stage = "test_wiring.py"
+            caught, out = _run([*pytest, *FIRST_STAGE], work, 600)
+            stage = "wiring tests"
             if caught:  # the wiring tests passed: the whole fast suite
                 caught, out = _run([*pytest, "tests", "-n", str(args.workers)], work, 1200)
                 stage = "fast suite"
@@ -362,7 +415,8 @@ def main() -> int:
         "# Mutation check of the update's wiring",
         "",
         "`python scripts/mutation_check.py` (or `make mutation`) plants each breakage below, one at a time, in a copy of",
-        "the package, runs `tests/test_wiring.py` and, if it passes, the whole fast suite. A mutant is caught when a test",
+        "the package, runs `tests/test_wiring.py` and `tests/test_recurrent.py` and, if they pass, the whole fast suite.",
+        "A mutant is caught when a test",
         "fails; the first failing test is named.",
         "",
         "| mutant | file | breakage | caught | by |",

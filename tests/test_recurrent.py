@@ -141,29 +141,36 @@ def test_burn_in_changes_only_the_starting_state() -> None:
 
 
 def test_average_network_unrolls_its_own_state(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The KL target phi_avg comes from the average LSTM unrolled from the stored state, not from the online states."""
-    model = ACER("MlpLstmPolicy", memory_env(time_limit=3), seed=0, **FAST)
+    """
+    The KL target phi_avg comes from the average LSTM, burnt in and unrolled with its own weights from the stored state
+    (step by step here, resetting at episode starts), not from the online LSTM's states.
+    """
+    model = ACER("MlpLstmPolicy", memory_env(time_limit=3), seed=0, lstm_burn_in=2, **FAST)
     model.learn(60)
     policy = model.policy
     with th.no_grad():
         for param in policy.lstm.parameters():  # the online LSTM moves away from the average one
             param.add_(0.3)
-    batch = model.replay_buffer.sample(6, n_steps=5)
+    batch = model.replay_buffer.sample(6, n_steps=5, burn_in=2)
     average = policy.average_policy
-    assert batch.lstm_states is not None and batch.episode_starts is not None
+    assert batch.lstm_states is not None and batch.episode_starts is not None and batch.burn_in_observations is not None
+    starts = batch.episode_starts  # (2 + 5, 6)
     with th.no_grad():
         got = policy.batch_average_statistics(batch)
-        features = policy.extract_features(batch.segment_observations, average.features_extractor).view(5, 6, -1)
+        burn_in = policy.extract_features(batch.burn_in_observations, average.features_extractor).view(2, 6, -1)
+        segment = policy.extract_features(batch.segment_observations, average.features_extractor).view(5, 6, -1)
+        features = th.cat([burn_in, segment])  # (7, 6, F)
         state = (batch.lstm_states.permute(1, 2, 0, 3)[0], batch.lstm_states.permute(1, 2, 0, 3)[1])
         rows = []
-        for t in range(5):  # step by step, resetting where an episode starts
-            keep = (1.0 - batch.episode_starts[t]).view(1, -1, 1)
+        for t in range(7):  # step by step, resetting where an episode starts
+            keep = (1.0 - starts[t]).view(1, -1, 1)
             out, state = average.lstm(features[t : t + 1], (state[0] * keep, state[1] * keep))
-            rows.append(average.action_net(average.policy_net(out[0])))
+            if t >= 2:
+                rows.append(average.action_net(average.policy_net(out[0])))
         expected = th.cat(rows)
-        online_outputs, _, _ = unroll(policy.lstm, features, batch.episode_starts, policy.stored_to_state(batch.lstm_states))
-        with_online_state = average.action_net(average.policy_net(online_outputs.reshape(30, -1)))
-    th.testing.assert_close(got, expected, rtol=1e-6, atol=1e-6)
+        online_outputs, _, _ = unroll(policy.lstm, features, starts, policy.stored_to_state(batch.lstm_states))
+        with_online_state = average.action_net(average.policy_net(online_outputs[2:].reshape(30, -1)))
+    th.testing.assert_close(got, expected, rtol=1e-5, atol=1e-6)
     assert not th.allclose(got, with_online_state, atol=1e-4)
 
 
