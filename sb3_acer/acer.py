@@ -41,7 +41,7 @@ from sb3_acer.critics import QCritic, StochasticDuelingCritic
 from sb3_acer.distributions import DiagGaussian
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.recurrent import ACERLstmPolicy, CnnLstmPolicy, MlpLstmPolicy, MultiInputLstmPolicy
-from sb3_acer.surrogates import PolicySurrogate, continuous_policy_surrogate, discrete_policy_gradient
+from sb3_acer.surrogates import PolicySurrogate, continuous_policy_gradient, discrete_policy_gradient
 from sb3_acer.targets import importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
 from sb3_acer.trust_region import trust_region_projection
 from sb3_acer.utils import check_arguments, clip_grad_norm_, explained_variance
@@ -543,7 +543,6 @@ class ACER(OffPolicyAlgorithm):
         n_rows = batch.n_rows
         distribution, critic = self.policy.distribution, self.policy.critic
         assert isinstance(distribution, DiagGaussian) and isinstance(critic, StochasticDuelingCritic)
-        phi = phi.detach().requires_grad_(True)  # the leaf of the surrogate's gradient
         actions = batch.actions.reshape(n_rows, -1)  # (T, B, d) -> (T * B, d)
         behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
         sampled = distribution.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
@@ -565,7 +564,7 @@ class ACER(OffPolicyAlgorithm):
         traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)
         q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, self.gamma).flatten()
         q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, self.gamma).flatten()
-        surrogate = continuous_policy_surrogate(
+        surrogate, surrogate_grad = continuous_policy_gradient(
             log_prob_taken,
             behaviour_log_prob_taken,
             q_opc,
@@ -574,8 +573,9 @@ class ACER(OffPolicyAlgorithm):
             q_sampled,
             values,
             self.truncation_clip,
+            distribution.log_prob_gradient(phi, actions),
+            distribution.log_prob_gradient(phi, sampled),
         )
-        surrogate_grad = th.autograd.grad((surrogate.truncated + surrogate.correction).sum(), phi)[0]  # (T * B, p)
         # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V (the clamped rho is exact to exp(-20) here)
         value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()
         critic_loss = 0.5 * (F.mse_loss(q_taken, q_ret) + F.mse_loss(values, value_target))

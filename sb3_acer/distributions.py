@@ -13,6 +13,7 @@ mu(a|x) as stored with each step                ``behaviour_statistics``        
 H[f(.|phi)], grad_phi H                         ``entropy``, ``entropy_gradient`` eq. 9
 KL[f(.|phi_avg) || f(.|phi)]                    ``kl``                            eq. 11
 k = grad_phi KL[f(.|phi_avg) || f(.|phi)]       ``kl_gradient``                   eq. 11
+grad_phi log f(a|phi) (Gaussian)                ``log_prob_gradient``             eq. 16
 a ~ f(.|phi)                                    ``sample``                        eq. 16
 ==============================================  ================================  ========
 
@@ -210,6 +211,20 @@ class DiagGaussian:
         """
         mean, log_std = self.mean_log_std(stats)
         return gaussian_log_prob(actions, mean, log_std)
+
+    def log_prob_gradient(self, stats: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        Closed-form ``grad_phi log f(a|phi)`` of each row (tested against autograd of :meth:`log_prob`):
+        ``(a - mean) / std^2`` w.r.t. the mean and ``(a - mean)^2 / std^2 - 1`` w.r.t. each (unclamped) log-std.
+
+        :param stats: ``phi``, ``(N, p)``
+        :param actions: actions, ``(N, d)``
+        :return: ``(N, p)``
+        """
+        with th.no_grad():
+            mean, log_std = self.mean_log_std(stats)
+            scaled = (actions - mean) * th.exp(-log_std)  # (a - mean) / std
+            return self._stats_gradient(stats, scaled * th.exp(-log_std), scaled**2 - 1.0)
 
     def behaviour_log_prob(self, behaviour_stats: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """

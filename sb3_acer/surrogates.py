@@ -17,6 +17,7 @@ Q^ret(x_t, a_t) - V(x_t)                    ``q_ret - values``              eq. 
 Q(x_t, a) - V(x_t), exact sum over a        ``q_values - values``           eq. 9
 Q^opc(x_t, a_t) - V(x_t)                    ``q_opc - values``              eq. 16
 a'_t ~ pi(.|x_t), rho'_t, Q~(x_t, a'_t)     ``*_sampled``                   eq. 16
+grad_phi log pi(a|x_t)                      ``log_prob_grad_*``             eq. 16
 ==========================================  ==============================  ========
 """
 
@@ -148,3 +149,48 @@ def continuous_policy_surrogate(
     correction_weight = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0)
     correction = correction_weight * log_prob_sampled * (q_sampled.detach() - values)
     return PolicySurrogate(truncated, correction, truncated_weight)
+
+
+def continuous_policy_gradient(
+    log_prob_taken: th.Tensor,
+    behaviour_log_prob_taken: th.Tensor,
+    q_opc: th.Tensor,
+    log_prob_sampled: th.Tensor,
+    behaviour_log_prob_sampled: th.Tensor,
+    q_sampled: th.Tensor,
+    values: th.Tensor,
+    truncation_clip: float,
+    log_prob_grad_taken: th.Tensor,
+    log_prob_grad_sampled: th.Tensor,
+) -> tuple[PolicySurrogate, th.Tensor]:
+    """
+    :func:`continuous_policy_surrogate` and, in closed form (no autograd), the gradient ``g`` of each row's
+    ``truncated + correction`` w.r.t. the statistics ``phi``, from the gradients of the two log-densities::
+
+        g = min(c, rho_t) (Q^opc_t - V_t) grad log pi(a_t) + [1 - c / rho'_t]_+ (Q~(x_t, a'_t) - V_t) grad log pi(a'_t)
+
+    :func:`continuous_policy_surrogate` with autograd is the reference it is tested against.
+
+    :param log_prob_taken: ``log pi(a_t|x_t)``, ``(N,)``
+    :param behaviour_log_prob_taken: ``log mu(a_t|x_t)``, ``(N,)``
+    :param q_opc: Q_opc targets, ``(N,)``
+    :param log_prob_sampled: ``log pi(a'_t|x_t)``, ``(N,)``
+    :param behaviour_log_prob_sampled: ``log mu(a'_t|x_t)``, ``(N,)``
+    :param q_sampled: ``Q~(x_t, a'_t)``, ``(N,)``
+    :param values: ``V(x_t)``, ``(N,)``
+    :param truncation_clip: ``c`` >= 0
+    :param log_prob_grad_taken: ``grad_phi log pi(a_t|x_t)``, ``(N, p)``
+    :param log_prob_grad_sampled: ``grad_phi log pi(a'_t|x_t)``, ``(N, p)``
+    :return: the per-row surrogates (no gradient) and ``g``, ``(N, p)``
+    """
+    with th.no_grad():
+        values = values.detach()
+        truncated_weight = th.clamp(importance_ratio(log_prob_taken, behaviour_log_prob_taken), max=truncation_clip)
+        taken_coef = truncated_weight * (q_opc.detach() - values)  # d truncated / d log pi(a_t), (N,)
+        ratio_sampled = importance_ratio(log_prob_sampled, behaviour_log_prob_sampled)
+        sampled_coef = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0) * (q_sampled.detach() - values)
+        surrogate = PolicySurrogate(
+            taken_coef * log_prob_taken.detach(), sampled_coef * log_prob_sampled.detach(), truncated_weight
+        )
+        grad = taken_coef.unsqueeze(-1) * log_prob_grad_taken + sampled_coef.unsqueeze(-1) * log_prob_grad_sampled
+    return surrogate, grad

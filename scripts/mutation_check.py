@@ -215,16 +215,30 @@ MUTANTS = [
     Mutant(
         "M24",
         "sb3_acer/surrogates.py",
-        "correction = correction_weight * log_prob_sampled * (q_sampled.detach() - values)",
-        "correction = correction_weight * log_prob_sampled * (q_opc.detach() - values)",
+        "sampled_coef = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0) * (q_sampled.detach() - values)",
+        "sampled_coef = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0) * (q_opc.detach() - values)",
         "eq. 16: the bias correction uses Q_opc of a_t instead of Q~ of the sampled action",
     ),
     Mutant(
         "M25",
         "sb3_acer/surrogates.py",
-        "correction_weight = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0)",
-        "correction_weight = th.clamp(1.0 - ratio_sampled / truncation_clip, min=0.0)",
+        "sampled_coef = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0) * (q_sampled.detach() - values)",
+        "sampled_coef = th.clamp(1.0 - ratio_sampled / truncation_clip, min=0.0) * (q_sampled.detach() - values)",
         "eq. 16: [1 - c / rho']_+ inverted",
+    ),
+    Mutant(
+        "M44",
+        "sb3_acer/distributions.py",
+        "return self._stats_gradient(stats, scaled * th.exp(-log_std), scaled**2 - 1.0)",
+        "return self._stats_gradient(stats, scaled * th.exp(-log_std), scaled**2)",
+        "Gaussian grad log pi w.r.t. the log-std without its -1",
+    ),
+    Mutant(
+        "M45",
+        "sb3_acer/surrogates.py",
+        "taken_coef = truncated_weight * (q_opc.detach() - values)  # d truncated / d log pi(a_t), (N,)",
+        "taken_coef = (q_opc.detach() - values)  # d truncated / d log pi(a_t), (N,)",
+        "eq. 16: the truncated weight min(c, rho) dropped from the continuous gradient",
     ),
     # ---------------------------------------------------------------- policies.py, critics.py, distributions.py
     Mutant(

@@ -9,9 +9,14 @@ import torch as th
 from gymnasium import spaces
 from torch.nn import functional as F
 
-from sb3_acer.distributions import LOG_STD_MAX, LOG_STD_MIN
+from sb3_acer.distributions import LOG_STD_MAX, LOG_STD_MIN, DiagGaussian
 from sb3_acer.policies import ACERPolicy
-from sb3_acer.surrogates import discrete_policy_gradient, discrete_policy_surrogate
+from sb3_acer.surrogates import (
+    continuous_policy_gradient,
+    continuous_policy_surrogate,
+    discrete_policy_gradient,
+    discrete_policy_surrogate,
+)
 
 
 def _autograd(fn, stats: th.Tensor) -> th.Tensor:
@@ -135,3 +140,60 @@ def test_update_clip_grad_norm_matches_torch() -> None:
         th.testing.assert_close(clip_grad_norm_(ours, max_norm), th.nn.utils.clip_grad_norm_(theirs, max_norm))
         for a, b in zip(ours, theirs):
             th.testing.assert_close(a.grad, b.grad)
+
+
+@pytest.mark.parametrize("learn_std", [True, False])
+def test_gaussian_log_prob_gradient_matches_autograd(learn_std: bool) -> None:
+    """Reference: autograd of DiagGaussian.log_prob w.r.t. phi (the clamp of the log-std included)."""
+    policy = _policy(discrete=False, learn_std=learn_std).double()
+    distribution = policy.distribution
+    assert isinstance(distribution, DiagGaussian)
+    for seed in range(3):
+        stats = _stats(policy, 32, seed)
+        actions = th.randn(32, 3, generator=th.Generator().manual_seed(seed + 7), dtype=th.float64) * 1.5
+        expected = _autograd(lambda phi, a=actions: distribution.log_prob(phi, a), stats)
+        th.testing.assert_close(distribution.log_prob_gradient(stats, actions), expected, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("clip", [0.5, 1.0, 10.0])
+@pytest.mark.parametrize("learn_std", [True, False])
+def test_continuous_policy_gradient_matches_autograd_of_the_surrogate(clip: float, learn_std: bool) -> None:
+    """Reference: autograd of eq. 16's surrogate (continuous_policy_surrogate) w.r.t. phi, through log_prob."""
+    policy = _policy(discrete=False, learn_std=learn_std).double()
+    distribution = policy.distribution
+    assert isinstance(distribution, DiagGaussian)
+    gen = th.Generator().manual_seed(3)
+    stats = _stats(policy, 64, 5)
+    mean, log_std = distribution.mean_log_std(stats)
+    behaviour = th.cat([mean + 0.5 * th.randn(mean.shape, generator=gen, dtype=th.float64), log_std + 0.3], dim=-1)
+    actions = mean + th.randn(mean.shape, generator=gen, dtype=th.float64)
+    sampled = mean + th.randn(mean.shape, generator=gen, dtype=th.float64)
+    q_opc, q_sampled, values = (th.randn(64, generator=gen, dtype=th.float64) for _ in range(3))
+
+    def inputs(phi: th.Tensor) -> tuple[th.Tensor, ...]:
+        return (
+            distribution.log_prob(phi, actions),
+            distribution.behaviour_log_prob(behaviour, actions),
+            q_opc,
+            distribution.log_prob(phi, sampled),
+            distribution.behaviour_log_prob(behaviour, sampled),
+            q_sampled,
+            values,
+        )
+
+    def objective(phi: th.Tensor) -> th.Tensor:
+        surrogate = continuous_policy_surrogate(*inputs(phi), clip)
+        return surrogate.truncated + surrogate.correction
+
+    surrogate, grad = continuous_policy_gradient(
+        *inputs(stats),
+        clip,
+        distribution.log_prob_gradient(stats, actions),
+        distribution.log_prob_gradient(stats, sampled),
+    )
+    reference = continuous_policy_surrogate(*inputs(stats), clip)
+    th.testing.assert_close(grad, _autograd(objective, stats), rtol=1e-10, atol=1e-12)
+    for got, want in zip(surrogate, reference):
+        th.testing.assert_close(got, want.detach(), rtol=1e-12, atol=1e-12)
+    if clip < 10.0:  # the bias correction is active in some rows, and so is its gradient
+        assert (reference.correction != 0).any()
