@@ -14,7 +14,7 @@ benchmark number is a number of what ``scripts/train.py`` trains. Peers read the
 format). Every (env, algo, seed) run uses the same budget and seed, in a fresh worker process (``--workers``) with one
 torch thread. Pairs without a zoo entry or with an incompatible action space (DQN on Box, SAC on Discrete) are skipped.
 
-Throughput (ACER ``replay_ratio=4`` against A2C, CartPole-v1, 8 envs, ``n_steps=20``)::
+Throughput (ACER ``replay_ratio=4`` against A2C, CartPole-v1 or ``--envs Pendulum-v1``, 8 envs, ``n_steps=20``)::
 
     python scripts/benchmark.py --throughput --timesteps 50000 --out benchmark_results/
 
@@ -462,9 +462,9 @@ def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Pa
 # ---------------------------------------------------------------------- throughput
 
 
-def _steps_per_s(algo: str, timesteps: int, seed: int, device: str) -> dict[str, Any]:
+def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str = "CartPole-v1") -> dict[str, Any]:
     """Wall time, env steps/s and updates of one fresh model's ``learn()`` (construction not timed)."""
-    env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
+    env = make_vec_env(env_id, n_envs=8, seed=seed)
     if algo == "acer":
         model: BaseAlgorithm = ACER("MlpPolicy", env, n_steps=20, replay_ratio=4.0, replay_start=0, seed=seed, device=device)
     else:
@@ -482,19 +482,21 @@ def _steps_per_s(algo: str, timesteps: int, seed: int, device: str) -> dict[str,
 
 def throughput(args: argparse.Namespace) -> dict[str, Any]:
     """
-    Training env steps/s of ACER (``replay_ratio=4``, ``replay_start=0``) and A2C on CartPole-v1, 8 envs,
-    ``n_steps=20``, one torch thread, in alternating pairs (``--repeats``); medians over the repeats.
+    Training env steps/s of ACER (``replay_ratio=4``, ``replay_start=0``) and A2C on the first of ``--envs``
+    (CartPole-v1; Pendulum-v1 for the continuous update), 8 envs, ``n_steps=20``, one torch thread, in alternating
+    pairs (``--repeats``); medians over the repeats.
     """
     th.set_num_threads(1)
     timesteps = int(args.timesteps or 50_000)
+    env_id = args.envs[0] if args.envs else "CartPole-v1"
     runs: dict[str, list[dict[str, Any]]] = {"a2c": [], "acer": []}
     for repeat in range(args.repeats):
         for algo in runs:
-            runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device))
+            runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device, env_id))
             print(f"throughput {algo:<4} repeat {repeat}: {runs[algo][-1]['steps_per_s']:.0f} steps/s")
     median = {algo: float(np.median([r["steps_per_s"] for r in group])) for algo, group in runs.items()}
     return {
-        "env": "CartPole-v1",
+        "env": env_id,
         "n_envs": 8,
         "n_steps": 20,
         "acer_replay_ratio": 4.0,
@@ -565,7 +567,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--acer-yml", default=str(ROOT / "hyperparams" / "acer.yml"))
     parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
-    parser.add_argument("--throughput", action="store_true", help="ACER vs A2C training steps/s on CartPole-v1 instead")
+    parser.add_argument("--throughput", action="store_true", help="ACER vs A2C training steps/s (on the first of --envs, CartPole-v1 by default) instead")
     parser.add_argument("--repeats", type=int, default=3, help="--throughput: alternating ACER/A2C pairs (median)")
     parser.add_argument(
         "--from-jsonl", nargs="+", type=Path, default=[], metavar="JSONL", help="no training: tables and plots from these runs"
