@@ -567,7 +567,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--acer-yml", default=str(ROOT / "hyperparams" / "acer.yml"))
     parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
-    parser.add_argument("--throughput", action="store_true", help="ACER vs A2C training steps/s (on the first of --envs, CartPole-v1 by default) instead")
+    parser.add_argument(
+        "--throughput",
+        action="store_true",
+        help="ACER vs A2C training steps/s (on the first of --envs, CartPole-v1 by default) instead",
+    )
     parser.add_argument("--repeats", type=int, default=3, help="--throughput: alternating ACER/A2C pairs (median)")
     parser.add_argument(
         "--from-jsonl", nargs="+", type=Path, default=[], metavar="JSONL", help="no training: tables and plots from these runs"
