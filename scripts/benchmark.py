@@ -65,7 +65,14 @@ if str(ROOT) not in sys.path:
 from sb3_acer import ACER  # noqa: E402
 from sb3_acer.zoo import experiment_manager  # noqa: E402
 
-DEFAULT_THRESHOLDS = {"CartPole-v1": 475.0, "Pendulum-v1": -250.0, "Acrobot-v1": -100.0, "LunarLander-v3": 200.0}
+DEFAULT_THRESHOLDS = {
+    "CartPole-v1": 475.0,
+    "Pendulum-v1": -250.0,
+    "Acrobot-v1": -100.0,
+    "LunarLander-v3": 200.0,
+    "CartPoleNoVel-v1": 475.0,
+    "PendulumNoVel-v1": -250.0,
+}
 WINDOW = 10  # episodes in the moving mean of training returns (threshold and curves)
 DISCRETE_ONLY, BOX_ONLY = {"dqn", "qrdqn"}, {"sac", "td3", "ddpg", "tqc", "crossq"}
 EVAL_SEED_OFFSET = 10_000  # the evaluation env's seed: the run's seed + this
