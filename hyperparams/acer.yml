@@ -195,7 +195,7 @@ CartPoleNoVel-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: 'MlpLstmPolicy'
-  learning_rate: !!float 1e-3
+  learning_rate: lin_1e-3
   n_steps: 5
   buffer_size: 10000
   replay_ratio: 8
