@@ -189,7 +189,9 @@ PointMaze_UMaze-v3:
 # Observations and rewards are normalised (VecNormalize): without it the LSTM critic did not learn on
 # CartPoleNoVel-v1 (explained variance about 0 and a random-level return after 20k steps, 1 seed).
 
-# untuned starting point
+# Tuned (lightly: a linearly decayed learning rate against a constant 1e-3, 2 seeds, then 3): 100k steps, 3 seeds,
+# scripts/benchmark.py: final evaluation 500 / 500 / 500 (RecurrentPPO with the zoo's ppo_lstm entry 414.6 +- 120.7);
+# mean training return >= 475 at 67k steps (median; RecurrentPPO 22k). See docs/benchmarks/recurrent.md.
 CartPoleNoVel-v1:
   normalize: true
   n_envs: 8
