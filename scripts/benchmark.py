@@ -18,6 +18,11 @@ Throughput (ACER ``replay_ratio=4`` against A2C, CartPole-v1 or ``--envs Pendulu
 
     python scripts/benchmark.py --throughput --timesteps 50000 --out benchmark_results/
 
+Atari 100k (the five games, 100k steps, 30 full-game evaluations; human-normalised scores, mean / median / IQM with
+bootstrap CIs in ``atari100k.md``)::
+
+    python scripts/benchmark.py --protocol atari100k --seeds 0 1 2 --workers 1 --out runs/atari100k/
+
 Tables and plots again from runs already made (say seeds run on different machines), without training::
 
     python scripts/benchmark.py --envs HalfCheetah-v5 --algos acer ppo --from-jsonl seed0/runs.jsonl seed1/runs.jsonl
@@ -26,6 +31,7 @@ Tables and plots again from runs already made (say seeds run on different machin
 import argparse
 import contextlib
 import copy
+import importlib.util
 import io
 import json
 import multiprocessing as mp
@@ -90,6 +96,7 @@ class RunSpec:
     eval_episodes: int
     device: str
     acer_yml: str
+    env_kwargs: str | None = None  # the zoo's --env-kwargs (and --eval-env-kwargs), e.g. "max_num_frames_per_episode:108000"
 
 
 # ---------------------------------------------------------------------- hyperparameters
@@ -149,6 +156,8 @@ def zoo_command(spec: RunSpec, conf_file: str | Path | None = None) -> list[str]
     """
     command = ["--algo", spec.algo, "--env", spec.env_id, "-n", str(spec.timesteps), "--seed", str(spec.seed)]
     command += ["--device", spec.device, "--eval-freq", "-1", "--verbose", "0"]
+    if spec.env_kwargs:
+        command += ["--env-kwargs", spec.env_kwargs, "--eval-env-kwargs", spec.env_kwargs]
     if conf_file is None and spec.algo == "acer":
         conf_file = spec.acer_yml
     return command + ([] if conf_file is None else ["--conf-file", str(conf_file)])
@@ -304,8 +313,9 @@ def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
                 print(f"skip {env_id} {algo}: {reason}")
                 continue
             threshold = threshold_for(env_id, overrides)
+            env_kwargs = args.env_kwargs if is_atari(env_id) else None
             specs += [
-                RunSpec(env_id, algo, seed, budget, threshold, args.eval_episodes, args.device, args.acer_yml)
+                RunSpec(env_id, algo, seed, budget, threshold, args.eval_episodes, args.device, args.acer_yml, env_kwargs)
                 for seed in args.seeds
             ]
     return specs
@@ -566,7 +576,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="default: 0 1 2 (--from-jsonl: all)")
     parser.add_argument("--timesteps", type=int, default=None, help="budget per run (default: ACER YAML n_timesteps)")
-    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--eval-episodes", type=int, default=None, help="default: 10 (--protocol atari100k: 30)")
+    parser.add_argument(
+        "--protocol",
+        choices=["atari100k"],
+        default=None,
+        help="atari100k: the five Atari 100k games, 100k steps, 30 full-game evaluations of at most 108k frames, "
+        "ACER from hyperparams/acer_atari100k.yml, peers PPO and DQN; writes atari100k.md (scripts/atari100k.py)",
+    )
     parser.add_argument("--threshold", action="append", default=[], metavar="ENV=VALUE", help="override a return threshold")
     parser.add_argument("--workers", type=int, default=2, help="parallel runs (processes)")
     parser.add_argument(
@@ -587,6 +604,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     for path in args.from_jsonl:
         if not path.is_file():
             parser.error(f"--from-jsonl: no such file {str(path)!r}")
+    args.env_kwargs = None
+    if args.protocol == "atari100k":
+        args.envs = args.envs or list(_atari100k().ENV_IDS)
+        args.algos = args.algos or ["acer", "ppo", "dqn"]
+        args.timesteps = args.timesteps or _atari100k().BUDGET
+        args.eval_episodes = args.eval_episodes or _atari100k().EVAL_EPISODES
+        if args.acer_yml == str(ROOT / "hyperparams" / "acer.yml"):
+            args.acer_yml = str(ROOT / "hyperparams" / "acer_atari100k.yml")
+        args.env_kwargs = f"max_num_frames_per_episode:{_atari100k().MAX_EPISODE_FRAMES}"
+    args.eval_episodes = args.eval_episodes or 10
     if not args.from_jsonl:
         args.envs = args.envs or ["CartPole-v1"]
         args.algos = args.algos or ["acer", "ppo", "a2c"]
@@ -594,6 +621,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     for text in args.threshold:
         _parse_threshold(text)
     return args
+
+
+def _atari100k() -> Any:
+    """``scripts/atari100k.py`` (the protocol's constants and scores), loaded from beside this file."""
+    spec = importlib.util.spec_from_file_location("atari100k", Path(__file__).with_name("atari100k.py"))
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -621,6 +657,10 @@ def main(argv: list[str] | None = None) -> None:
         runs = [r for r in records if r["env"] == env_id and "error" not in r]
         if runs:
             plot_env(env_id, runs, args.algos, args.out / f"curves_{env_id}.png")
+    if args.protocol == "atari100k":
+        scores = _atari100k().report([r for r in records if "error" not in r])
+        (args.out / "atari100k.md").write_text(scores)
+        print("\n" + scores)
     print(f"wrote {args.out / 'runs.jsonl'}, {args.out / 'table.md'} and the curves_<env>.png plots")
 
 

@@ -1,0 +1,25 @@
+# ACER for Atari 100k (100k agent steps, 400k frames), in RL Baselines3 Zoo format: many more updates per env step
+# than the 10M-step `atari` entry of acer.yml (4 envs instead of 16, replay ratio 8, a buffer that holds the whole
+# run). Used by `scripts/benchmark.py --protocol atari100k`, or:
+#
+#   python scripts/train.py --env PongNoFrameskip-v4 --conf-file hyperparams/acer_atari100k.yml \
+#       --env-kwargs max_num_frames_per_episode:108000
+#
+# Updates per env step: (1 + 8) / (4 * 20) = 0.11, each on 16 segments of 20 steps; replay memory: 100k steps of
+# 7.1 KB, 0.7 GB. Untuned starting point: not yet measured on the protocol.
+
+atari:
+  env_wrapper:
+    - stable_baselines3.common.atari_wrappers.AtariWrapper
+  frame_stack: 4
+  policy: 'CnnPolicy'
+  n_envs: 4
+  n_timesteps: !!float 1e5
+  n_steps: 20
+  buffer_size: 100000
+  batch_size: 16
+  replay_ratio: 8
+  replay_start: 1600
+  learning_rate: !!float 2.5e-4
+  gamma: 0.99
+  ent_coef: 0.01

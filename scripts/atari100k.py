@@ -1,0 +1,163 @@
+"""
+Atari 100k: the data-efficient Atari protocol (SimPLe, DER, OTRainbow, DrQ, SPR), and its scores.
+
+Protocol (``python scripts/benchmark.py --protocol atari100k`` runs it): the ``NoFrameskip-v4`` games below with SB3's
+``AtariWrapper`` (frame skip 4, 84x84 grey, 0-30 random no-ops at reset, episodes end on life loss in training) and a
+stack of 4 frames; 100k agent steps (400k frames) over all envs; 30 evaluation episodes per run, full games (the
+``Monitor`` under ``AtariWrapper`` records whole games with raw rewards), at most 108k frames (27k agent steps) each.
+
+Scores: the raw score per game, the human-normalised score ``(score - random) / (human - random)`` with the standard
+random and human scores, and over the games the mean, the median and the interquartile mean (IQM), with stratified
+bootstrap confidence intervals (runs resampled within each game), as rliable reports them.
+
+    python scripts/atari100k.py runs/atari100k/runs.jsonl            # the table, from the benchmark's JSONL
+
+Notation: ``scores`` is ``(n_runs, n_games)``, one row per seed, in the order of :data:`GAMES`.
+"""
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+#: the games, their ``NoFrameskip-v4`` ids
+GAMES = ("Pong", "Breakout", "Boxing", "MsPacman", "Qbert")
+ENV_IDS = tuple(f"{game}NoFrameskip-v4" for game in GAMES)
+#: the standard random-agent and human scores (as in DQN's and the Atari 100k papers' tables)
+RANDOM_SCORES = {"Pong": -20.7, "Breakout": 1.7, "Boxing": 0.1, "MsPacman": 307.3, "Qbert": 163.9}
+HUMAN_SCORES = {"Pong": 14.6, "Breakout": 30.5, "Boxing": 12.1, "MsPacman": 6951.6, "Qbert": 13455.0}
+#: published human-normalised scores on these games (mean over their runs), for reference columns
+REFERENCES = {
+    "DER": {"Pong": 0.04, "Breakout": 0.01, "Boxing": 0.01, "MsPacman": 0.13, "Qbert": 0.07},
+    "OTRainbow": {"Pong": 0.62, "Breakout": 0.28, "Boxing": 0.20, "MsPacman": 0.10, "Qbert": 0.03},
+    "DrQ(eps)": {"Pong": 0.33, "Breakout": 0.63, "Boxing": 0.74, "MsPacman": 0.14, "Qbert": 0.12},
+}
+BUDGET = 100_000  # agent steps over all envs
+EVAL_EPISODES = 30
+MAX_EPISODE_FRAMES = 108_000  # 27k agent steps
+
+
+def game_of(env_id: str) -> str:
+    """``PongNoFrameskip-v4`` -> ``Pong``."""
+    game = env_id.split("NoFrameskip")[0]
+    if game not in RANDOM_SCORES:
+        raise ValueError(f"{env_id!r} is not one of the Atari 100k games {ENV_IDS}")
+    return game
+
+
+def human_normalized(score: float | np.ndarray, game: str) -> float | np.ndarray:
+    """
+    :param score: raw score(s) of ``game``
+    :param game: one of :data:`GAMES`
+    :return: ``(score - random) / (human - random)``
+    """
+    return (score - RANDOM_SCORES[game]) / (HUMAN_SCORES[game] - RANDOM_SCORES[game])
+
+
+def iqm(values: np.ndarray) -> float:
+    """
+    Interquartile mean: the mean of the middle 50% of the values (rliable's ``IQM``, ``scipy.stats.trim_mean(x, 0.25)``).
+
+    :param values: any shape, flattened
+    :return: the IQM
+    """
+    flat = np.sort(np.asarray(values, dtype=float).ravel())
+    cut = int(np.floor(0.25 * len(flat)))
+    return float(flat[cut : len(flat) - cut].mean())
+
+
+AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {
+    "mean": lambda scores: float(np.mean(scores)),
+    "median": lambda scores: float(np.median(np.mean(scores, axis=0))),  # median over games of the per-game means
+    "IQM": iqm,
+}
+
+
+def bootstrap_ci(
+    scores: np.ndarray, statistic: Callable[[np.ndarray], float], reps: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    """
+    Stratified bootstrap confidence interval: each replicate resamples the runs of every game independently, with
+    replacement, and recomputes the statistic.
+
+    :param scores: ``(n_runs, n_games)``
+    :param statistic: of a ``(n_runs, n_games)`` array
+    :param reps: number of bootstrap replicates
+    :param level: confidence level
+    :param seed: seed of the resampling
+    :return: the lower and upper percentile bounds
+    """
+    rng = np.random.default_rng(seed)
+    n_runs, n_games = scores.shape
+    replicates = []
+    for _ in range(reps):
+        rows = rng.integers(0, n_runs, size=(n_runs, n_games))  # per game, which runs are drawn
+        replicates.append(statistic(np.take_along_axis(scores, rows, axis=0)))
+    low, high = np.percentile(replicates, [50 * (1 - level), 50 * (1 + level)])
+    return float(low), float(high)
+
+
+def score_matrix(records: list[dict], algo: str, games: tuple[str, ...] = GAMES) -> np.ndarray:
+    """
+    :param records: the benchmark's run records (``env``, ``algo``, ``seed``, ``eval_mean``)
+    :param algo: whose runs
+    :param games: the games (columns), in this order
+    :return: human-normalised scores ``(n_seeds, n_games)``, seeds present for every game only
+    """
+    by_game: dict[str, dict[int, float]] = {game: {} for game in games}
+    for record in records:
+        if record.get("algo") == algo and "error" not in record:
+            game = game_of(record["env"])
+            if game in by_game:
+                by_game[game][int(record["seed"])] = float(human_normalized(record["eval_mean"], game))
+    seeds = sorted(set.intersection(*(set(runs) for runs in by_game.values())))
+    if not seeds:
+        raise ValueError(f"no seed of {algo!r} was run on every game of {games}")
+    return np.array([[by_game[game][seed] for game in games] for seed in seeds])
+
+
+def report(records: list[dict]) -> str:
+    """A markdown report: raw and human-normalised scores per game, and the aggregates with their 95% CIs."""
+    records = [r for r in records if "error" not in r]
+    algos = list(dict.fromkeys(r["algo"] for r in records))
+    games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
+    lines = ["| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |", "|---" * (len(games) + 5) + "|"]
+    for algo in algos:
+        scores = score_matrix(records, algo, games)
+        cells = [f"{value:.3f}" for value in scores.mean(axis=0)]
+        for statistic in AGGREGATES.values():
+            low, high = bootstrap_ci(scores, statistic)
+            cells.append(f"{statistic(scores):.3f} [{low:.3f}, {high:.3f}]")
+        lines.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(cells) + " |")
+    for name, per_game in REFERENCES.items():
+        values = np.array([[per_game[game] for game in games]])
+        cells = [f"{per_game[game]:.2f}" for game in games]
+        cells += [f"{statistic(values):.3f}" for statistic in AGGREGATES.values()]
+        lines.append(f"| {name} (published) | - | " + " | ".join(cells) + " |")
+    raw = ["", "Raw scores (mean over seeds):", "", "| algo | " + " | ".join(games) + " |", "|---" * (len(games) + 1) + "|"]
+    for algo in algos:
+        means = []
+        for game in games:
+            values = [
+                r["eval_mean"] for r in records if r.get("algo") == algo and game_of(r["env"]) == game and "error" not in r
+            ]
+            means.append(f"{np.mean(values):.1f}" if values else "-")
+        raw.append(f"| {algo} | " + " | ".join(means) + " |")
+    header = "Human-normalised scores (mean over seeds per game; aggregates with 95% stratified bootstrap CIs)"
+    header += ":" if games == GAMES else f", over {len(games)} of the {len(GAMES)} games only:"
+    return "\n".join([header, "", *lines, *raw]) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("jsonl", nargs="+", type=Path, help="run records written by scripts/benchmark.py")
+    args = parser.parse_args(argv)
+    records = [json.loads(line) for path in args.jsonl for line in path.read_text().splitlines() if line.strip()]
+    sys.stdout.write(report(records))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""The Atari 100k scores: human normalisation, IQM, stratified bootstrap CIs, the report (against hand-computed values)."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import trim_mean
+
+SPEC = importlib.util.spec_from_file_location("atari100k", Path(__file__).parents[1] / "scripts" / "atari100k.py")
+assert SPEC is not None and SPEC.loader is not None
+atari100k = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(atari100k)
+
+
+def test_human_normalized_scores() -> None:
+    """Random scores map to 0, human scores to 1; Pong 0.0 is (0 + 20.7) / 35.3."""
+    for game in atari100k.GAMES:
+        assert atari100k.human_normalized(atari100k.RANDOM_SCORES[game], game) == pytest.approx(0.0)
+        assert atari100k.human_normalized(atari100k.HUMAN_SCORES[game], game) == pytest.approx(1.0)
+    assert atari100k.human_normalized(0.0, "Pong") == pytest.approx(20.7 / 35.3)
+    assert atari100k.game_of("MsPacmanNoFrameskip-v4") == "MsPacman"
+    with pytest.raises(ValueError, match="SpaceInvaders"):
+        atari100k.game_of("SpaceInvadersNoFrameskip-v4")
+
+
+@pytest.mark.parametrize("n", [4, 5, 12, 15])
+def test_iqm_is_the_25_percent_trimmed_mean(n: int) -> None:
+    values = np.random.default_rng(n).normal(size=n)
+    assert atari100k.iqm(values) == pytest.approx(trim_mean(values, 0.25))
+    assert atari100k.iqm(np.array([0.0, 1.0, 2.0, 100.0])) == pytest.approx(1.5)  # by hand: mean of 1 and 2
+
+
+def test_published_reference_aggregates() -> None:
+    """The reference columns' means are those the literature quotes: OTRainbow about 0.25, DrQ(eps) about 0.39."""
+    means = {name: np.mean(list(per_game.values())) for name, per_game in atari100k.REFERENCES.items()}
+    assert means["OTRainbow"] == pytest.approx(0.246) and means["DrQ(eps)"] == pytest.approx(0.392)
+
+
+def test_bootstrap_ci() -> None:
+    """Identical runs give a zero-width interval at the value; spread runs give an interval around the estimate."""
+    same = np.tile(np.array([[0.1, 0.2, 0.3, 0.4, 0.5]]), (3, 1))
+    low, high = atari100k.bootstrap_ci(same, atari100k.AGGREGATES["mean"], reps=200)
+    assert low == pytest.approx(0.3) and high == pytest.approx(0.3)
+    spread = np.random.default_rng(0).normal(0.3, 0.2, size=(5, 5))
+    low, high = atari100k.bootstrap_ci(spread, atari100k.AGGREGATES["mean"], reps=500)
+    assert low < spread.mean() < high and high - low < 0.4
+
+
+def test_report_from_benchmark_records() -> None:
+    records = [
+        {"env": f"{game}NoFrameskip-v4", "algo": "acer", "seed": seed, "eval_mean": atari100k.HUMAN_SCORES[game] * seed}
+        for game in atari100k.GAMES
+        for seed in (0, 1)
+    ]
+    records.append({"env": "PongNoFrameskip-v4", "algo": "acer", "seed": 2, "eval_mean": 0.0})  # not on every game
+    scores = atari100k.score_matrix(records, "acer")
+    assert scores.shape == (2, 5)  # seed 2 left out
+    np.testing.assert_allclose(scores[1], [atari100k.human_normalized(atari100k.HUMAN_SCORES[g], g) for g in atari100k.GAMES])
+    text = atari100k.report(records)
+    assert "| acer | 2 |" in text and "OTRainbow (published)" in text and "Raw scores" in text
+    with pytest.raises(ValueError, match="dqn"):
+        atari100k.score_matrix(records, "dqn")
