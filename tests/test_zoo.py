@@ -51,6 +51,7 @@ TRAIN = ROOT / "scripts" / "train.py"
 ENJOY = ROOT / "scripts" / "enjoy.py"
 CONFIG = ROOT / "hyperparams" / "acer.yml"
 LSTM_CONFIG = ROOT / "hyperparams" / "acer_lstm.yml"
+ATARI100K_CONFIG = ROOT / "hyperparams" / "acer_atari100k.yml"
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # Fast CartPole settings on top of the YAML entry
 FAST = ["-params", "replay_start:200", "buffer_size:4000"]
@@ -283,7 +284,7 @@ def test_trials_draw_n_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
 
 def _yaml_cases() -> list[Any]:
     entries = {}
-    for config in (CONFIG, LSTM_CONFIG):
+    for config in (CONFIG, LSTM_CONFIG, ATARI100K_CONFIG):
         with open(config) as file:
             entries.update({(config, key): entry for key, entry in yaml.safe_load(file).items()})
     needs = {
