@@ -9,12 +9,12 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
+from helpers import spy_log_ratios
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.envs import FakeImageEnv, SimpleMultiObsEnv
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
 
-import sb3_acer.acer as acer_module
 from sb3_acer import ACER
 from sb3_acer.buffers import TrajectoryReplayBuffer, TrajectorySamples
 from sb3_acer.recurrent import ACERLstmPolicy, unroll
@@ -178,14 +178,7 @@ def test_average_network_unrolls_its_own_state(monkeypatch: pytest.MonkeyPatch) 
 def test_on_policy_update_has_ratio_one(continuous: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """The on-policy segment starts from the exact acting states: log rho = 0 on every row (up to float rounding)."""
     model = ACER("MlpLstmPolicy", memory_env(continuous=continuous, time_limit=3), seed=0, lstm_burn_in=2, **FAST)
-    log_ratios: list[th.Tensor] = []
-    log_importance_ratio = acer_module.log_importance_ratio
-
-    def spy(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.Tensor:
-        out = log_importance_ratio(log_prob, behaviour_log_prob)
-        log_ratios.append(out)
-        return out
-
+    log_ratios = spy_log_ratios(monkeypatch)
     latest = model.replay_buffer.latest
     first_of_train: list[int] = []
 
@@ -193,7 +186,6 @@ def test_on_policy_update_has_ratio_one(continuous: bool, monkeypatch: pytest.Mo
         first_of_train.append(len(log_ratios))
         return latest(n_steps, env)
 
-    monkeypatch.setattr(acer_module, "log_importance_ratio", spy)
     monkeypatch.setattr(model.replay_buffer, "latest", spy_latest)
     model.learn(100)
     assert len(first_of_train) == 10

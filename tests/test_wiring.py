@@ -17,6 +17,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
+from helpers import spy_log_ratios
 from stable_baselines3.common.vec_env import DummyVecEnv
 from torch.distributions import Normal, kl_divergence
 from torch.nn import functional as F
@@ -428,15 +429,7 @@ def test_on_policy_update_has_ratio_one(continuous: bool, monkeypatch: pytest.Mo
     float32 rounding of a forward pass over a batch of another size (one ulp of log-probabilities of order 1).
     """
     model = make_model(continuous, replay_ratio=2.0)
-    log_ratios: list[th.Tensor] = []
-    log_importance_ratio = acer_module.log_importance_ratio
-
-    def spy_log_ratio(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.Tensor:
-        out = log_importance_ratio(log_prob, behaviour_log_prob)
-        log_ratios.append(out)
-        return out
-
-    monkeypatch.setattr(acer_module, "log_importance_ratio", spy_log_ratio)
+    log_ratios = spy_log_ratios(monkeypatch)
     latest = model.replay_buffer.latest
     latest_calls: list[int] = []
 
@@ -485,15 +478,7 @@ def test_vec_normalize_on_policy_ratio(training: bool, monkeypatch: pytest.Monke
     model.set_env(venv)
     model.learn(200)  # statistics warmed up
     venv.training = training
-    log_ratios: list[th.Tensor] = []
-    log_importance_ratio = acer_module.log_importance_ratio
-
-    def spy(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.Tensor:
-        out = log_importance_ratio(log_prob, behaviour_log_prob)
-        log_ratios.append(out)
-        return out
-
-    monkeypatch.setattr(acer_module, "log_importance_ratio", spy)
+    log_ratios = spy_log_ratios(monkeypatch)
     model.learn(100, reset_num_timesteps=False)
     largest = max(float(r.abs().max()) for r in log_ratios)
     if training:
