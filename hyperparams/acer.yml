@@ -210,6 +210,7 @@ PendulumNoVel-v1:
   n_envs: 2
   n_timesteps: !!float 1e5
   policy: 'MlpLstmPolicy'
+  learning_rate: lin_7e-4
   n_steps: 5
   buffer_size: 20000
   batch_size: 16
