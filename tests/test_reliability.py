@@ -25,8 +25,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 from test_zoo import local_postgresql
 
 from sb3_acer import ACER
-from sb3_acer import zoo as acer_zoo
 from sb3_acer.zoo import AtomicCheckpointCallback, checkpoint_files, latest_checkpoint, prepare_study
+from sb3_acer.zoo import checkpoints as zoo_checkpoints
+from sb3_acer.zoo import storage as zoo_storage
 
 ROOT = Path(__file__).resolve().parent.parent
 TRAIN = ROOT / "scripts" / "train.py"
@@ -128,7 +129,7 @@ def test_workers_started_together_postgresql(tmp_path: Path) -> None:
 def test_prepare_study_retries_database_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A creation that fails with a database error (another worker creating the schema) is tried again."""
     storage = f"sqlite:///{tmp_path / 'new' / 'study.db'}"  # the folder is created too
-    open_storage = acer_zoo._open_storage
+    open_storage = zoo_storage._open_storage
     failures = ["table alembic_version already exists", "database is locked"]
 
     def flaky_open_storage(url: str) -> Any:
@@ -136,8 +137,8 @@ def test_prepare_study_retries_database_errors(tmp_path: Path, monkeypatch: pyte
             raise sqlalchemy.exc.OperationalError("CREATE TABLE alembic_version", {}, Exception(failures.pop(0)))
         return open_storage(url)
 
-    monkeypatch.setattr(acer_zoo, "_open_storage", flaky_open_storage)
-    monkeypatch.setattr(acer_zoo.time, "sleep", lambda seconds: None)
+    monkeypatch.setattr(zoo_storage, "_open_storage", flaky_open_storage)
+    monkeypatch.setattr(zoo_storage.time, "sleep", lambda seconds: None)
     prepare_study(storage, "s")
     assert failures == []
     study = optuna.load_study(storage=storage, study_name="s")
@@ -156,8 +157,8 @@ def test_prepare_study_gives_up(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         calls.append(url)
         raise sqlalchemy.exc.OperationalError("SELECT 1", {}, Exception("connection refused"))
 
-    monkeypatch.setattr(acer_zoo, "_open_storage", broken_open_storage)
-    monkeypatch.setattr(acer_zoo.time, "sleep", lambda seconds: None)
+    monkeypatch.setattr(zoo_storage, "_open_storage", broken_open_storage)
+    monkeypatch.setattr(zoo_storage.time, "sleep", lambda seconds: None)
     with pytest.raises(sqlalchemy.exc.OperationalError, match="connection refused"):
         prepare_study(f"sqlite:///{tmp_path / 'study.db'}", "s", attempts=3)
     assert len(calls) == 3
@@ -165,12 +166,12 @@ def test_prepare_study_gives_up(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
 
 def test_creation_lock_by_storage(tmp_path: Path) -> None:
     """sqlite files get a file lock next to them; journal files none (Optuna locks the journal itself)."""
-    assert acer_zoo._sqlite_database(f"sqlite:///{tmp_path / 'a.db'}") == tmp_path / "a.db"
-    assert acer_zoo._sqlite_database("sqlite:///relative.db") == Path("relative.db")
+    assert zoo_storage._sqlite_database(f"sqlite:///{tmp_path / 'a.db'}") == tmp_path / "a.db"
+    assert zoo_storage._sqlite_database("sqlite:///relative.db") == Path("relative.db")
     for storage in ("sqlite://", "sqlite:///:memory:", str(tmp_path / "study.log"), "postgresql://u@host/db"):
-        assert acer_zoo._sqlite_database(storage) is None
-    assert acer_zoo._is_postgresql("postgresql+psycopg://u@host/db") and not acer_zoo._is_postgresql("mysql://u@h/db")
-    with acer_zoo._storage_creation_lock(str(tmp_path / "study.log"), timeout=1):
+        assert zoo_storage._sqlite_database(storage) is None
+    assert zoo_storage._is_postgresql("postgresql+psycopg://u@host/db") and not zoo_storage._is_postgresql("mysql://u@h/db")
+    with zoo_storage._storage_creation_lock(str(tmp_path / "study.log"), timeout=1):
         assert not list(tmp_path.iterdir())
 
 
@@ -222,9 +223,9 @@ def test_atomic_write_leaves_no_partial_file(tmp_path: Path) -> None:
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        acer_zoo._write_atomically(str(target), half_write)
+        zoo_checkpoints._write_atomically(str(target), half_write)
     assert list(tmp_path.iterdir()) == []
-    acer_zoo._write_atomically(str(target), lambda path: Path(path).write_bytes(b"whole"))
+    zoo_checkpoints._write_atomically(str(target), lambda path: Path(path).write_bytes(b"whole"))
     assert [item.name for item in tmp_path.iterdir()] == [target.name] and target.read_bytes() == b"whole"
 
 

@@ -30,11 +30,10 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_acer import ACER
 from sb3_acer.zoo import (
     ALGO_NAME,
+    DEFAULT_CONFIG_FILE,
     N_ENVS_CHOICES,
     RL_ZOO3_CHECKED_VERSION,
     EvaluationACER,
-    _import_env_packages,
-    _zoo_args,
     acer_experiment_manager_class,
     convert_acer_params,
     evaluation_buffer_size,
@@ -45,6 +44,7 @@ from sb3_acer.zoo import (
     zoo_enjoy,
     zoo_train,
 )
+from sb3_acer.zoo.cli import _import_env_packages, _zoo_args
 
 ROOT = Path(__file__).resolve().parent.parent
 TRAIN = ROOT / "scripts" / "train.py"
@@ -96,6 +96,16 @@ def test_import_sb3_acer_does_not_need_rl_zoo3() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, env=ENV, timeout=60)
 
 
+def test_package_entry_point_and_default_config_file(tmp_path: Path) -> None:
+    """``python -m sb3_acer.zoo`` runs the package's entry point; the default hyperparameters are the repository's."""
+    import sb3_acer.zoo
+
+    assert DEFAULT_CONFIG_FILE == CONFIG and DEFAULT_CONFIG_FILE.is_file()
+    assert all(hasattr(sb3_acer.zoo, name) for name in sb3_acer.zoo.__all__)
+    result = subprocess.run([sys.executable, "-m", "sb3_acer.zoo"], cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    assert result.returncode == 2 and "usage: python -m sb3_acer.zoo {train,enjoy}" in result.stderr
+
+
 def test_register_acer_is_idempotent() -> None:
     """register_acer fills rl-zoo3's registries and touches nothing else of rl-zoo3."""
     import rl_zoo3
@@ -117,7 +127,8 @@ def test_register_acer_is_idempotent() -> None:
 def test_rl_zoo3_internals_the_workarounds_rely_on() -> None:
     """
     sb3_acer.zoo's two workarounds of rl-zoo3 internals (no extension point exists for them) still find what they
-    rely on. If this fails, rl-zoo3 changed under them: see sb3_acer.zoo's "rl-zoo3 internals" section.
+    rely on. If this fails, rl-zoo3 changed under them: see the "rl-zoo3 internals" section of
+    sb3_acer/zoo/manager.py.
     """
     import rl_zoo3
 
@@ -129,7 +140,7 @@ def test_a_changed_rl_zoo3_is_detected_and_refused(monkeypatch: pytest.MonkeyPat
     """A train() that no longer builds the global ExperimentManager is reported, and zoo_train then refuses to run."""
     import rl_zoo3.train
 
-    from sb3_acer import zoo
+    from sb3_acer.zoo import manager
 
     def train() -> None:  # builds its manager some other way
         pass
@@ -141,10 +152,10 @@ def test_a_changed_rl_zoo3_is_detected_and_refused(monkeypatch: pytest.MonkeyPat
         zoo_train(["--env", "CartPole-v1", "-n", "10"])
     # a broken assumption of the n_envs workaround stops tuning, not training
     monkeypatch.undo()
-    monkeypatch.setattr(zoo, "rl_zoo3_assumptions_broken", lambda: ["_with_n_envs_drawn_per_trial: changed"])
-    zoo._check_rl_zoo3("_rl_zoo3_train_with_manager", "experiment_manager")
+    monkeypatch.setattr(manager, "rl_zoo3_assumptions_broken", lambda: ["_with_n_envs_drawn_per_trial: changed"])
+    manager._check_rl_zoo3("_rl_zoo3_train_with_manager", "experiment_manager")
     with pytest.raises(RuntimeError, match="_with_n_envs_drawn_per_trial: changed"):
-        zoo._check_rl_zoo3("_with_n_envs_drawn_per_trial")
+        manager._check_rl_zoo3("_with_n_envs_drawn_per_trial")
 
 
 def test_zoo_train_runs_the_acer_manager_and_restores_rl_zoo3(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -570,17 +581,17 @@ def test_atari_entry_trains_pong(tmp_path: Path) -> None:
 
 def test_sampler_tunes_lstm_hidden_size_for_lstm_policies() -> None:
     """In a trial of an LSTM entry the sampler draws lstm_hidden_size into policy_kwargs; for the others it does not."""
-    from sb3_acer import zoo
+    from sb3_acer.zoo import sampler
 
     params = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
     params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
     params.update(ent_coef=0.01, q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", lstm_hidden_size=32)
-    zoo._trial_context.policy = "MlpLstmPolicy"
+    sampler._trial_context.policy = "MlpLstmPolicy"
     try:
-        recurrent = zoo.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})
+        recurrent = sampler.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})
     finally:
-        zoo._trial_context.policy = None
-    feedforward = zoo.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})
+        sampler._trial_context.policy = None
+    feedforward = sampler.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})
     assert recurrent["policy_kwargs"]["lstm_hidden_size"] == 32
     assert "lstm_hidden_size" not in feedforward["policy_kwargs"]
     model = ACER("MlpLstmPolicy", "CartPole-v1", **{**recurrent, "gamma": recurrent["gamma"]})
