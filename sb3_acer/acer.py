@@ -7,7 +7,7 @@ import pathlib
 import pickle
 import warnings
 import zipfile
-from typing import Any, ClassVar, NamedTuple, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -28,7 +28,6 @@ from stable_baselines3.common.type_aliases import (
 )
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
-from torch.nn import functional as F
 
 from sb3_acer.buffers import (
     TensorObs,
@@ -37,12 +36,9 @@ from sb3_acer.buffers import (
     check_replay_buffer,
     select_replay_buffer,
 )
-from sb3_acer.critics import QCritic, StochasticDuelingCritic
-from sb3_acer.distributions import DiagGaussian
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.recurrent import ACERLstmPolicy, CnnLstmPolicy, MlpLstmPolicy, MultiInputLstmPolicy
-from sb3_acer.surrogates import PolicySurrogate, continuous_policy_gradient, discrete_policy_gradient
-from sb3_acer.targets import importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
+from sb3_acer.terms import continuous_terms, discrete_terms
 from sb3_acer.trust_region import trust_region_projection
 from sb3_acer.utils import check_arguments, clip_grad_norm_, explained_variance
 
@@ -58,21 +54,11 @@ DIAGNOSTICS = (
     "ratio_above_c",
     "kl_to_average",
     "trust_region_adjustment",
+    "trust_region_active",
     "explained_variance",
     "grad_norm",
     "q_ret",
 )
-
-
-class UpdateTerms(NamedTuple):
-    """The action-space specific terms of an update, one row per state (``N = T * B``)."""
-
-    surrogate: PolicySurrogate  # per-state truncated and correction objectives, (N,) each
-    surrogate_grad: th.Tensor  # their gradient w.r.t. phi, (N, p)
-    q_taken: th.Tensor  # Q(x_t, a_t) (Box: Q~), with the critic's gradient, (N,)
-    q_ret: th.Tensor  # Retrace targets, (N,)
-    critic_loss: th.Tensor  # scalar
-    ratio: th.Tensor  # rho_t, (N,)
 
 
 class ACER(OffPolicyAlgorithm):
@@ -261,7 +247,7 @@ class ACER(OffPolicyAlgorithm):
             # learning-rate schedule, seeding, the replay buffer and the policy, on its device
             super()._setup_model()
         #: the action-space specific terms of an update (Algorithm 2 or 3), chosen once
-        self._terms = self._discrete_terms if isinstance(self.action_space, spaces.Discrete) else self._continuous_terms
+        self._terms = discrete_terms if isinstance(self.action_space, spaces.Discrete) else continuous_terms
         # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds
         self.train_freq = TrainFreq(self.n_steps, TrainFrequencyUnit.STEP)  # type: ignore[assignment]
         self._last_behaviour_stats: np.ndarray | None = None
@@ -441,7 +427,9 @@ class ACER(OffPolicyAlgorithm):
         stats_all, latent_all = self.policy.batch_statistics(batch)
         stats = stats_all[:n_rows]
         phi = stats.detach()  # the statistics on which g, k and z live
-        surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = self._terms(batch, phi, stats_all, latent_all)
+        surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = self._terms(
+            self.policy, batch, phi, stats_all, latent_all, self.gamma, self.truncation_clip, self.n_sdn_samples
+        )
 
         entropy = distribution.entropy(phi)
         # g: gradient w.r.t. phi of each state's objective truncated + correction + ent_coef * entropy
@@ -469,6 +457,7 @@ class ACER(OffPolicyAlgorithm):
                 "ratio_above_c": (ratio > self.truncation_clip).float().mean(),
                 "kl_to_average": kl.mean(),
                 "trust_region_adjustment": (g - z).norm(dim=-1).mean(),
+                "trust_region_active": (g != z).any(dim=-1).float().mean(),  # the share of states where it binds
                 "explained_variance": explained_variance(q_taken.flatten(), q_ret.flatten()),
                 "grad_norm": grad_norm,
                 "q_ret": q_ret.mean(),
@@ -483,103 +472,6 @@ class ACER(OffPolicyAlgorithm):
         self.policy.optimizer.step()
         self.policy.update_average(self.average_decay)
         return values
-
-    def _next_values(self, values_all: th.Tensor, batch: TrajectorySamples) -> th.Tensor:
-        """
-        ``V(x_{t+1})`` of every step: 0 where the episode terminated, V of the terminal observation
-        where it was truncated, else V of the next row (the bootstrap observation at ``t = T - 1``).
-
-        :param values_all: V of every row of the batch, ``(T * B + B + K,)``
-        :return: ``(T, B)``
-        """
-        values, bootstrap_values, terminal_values = batch.split_rows(values_all)
-        # (T, B): rows 1..T-1 followed by the bootstrap row
-        next_values = th.cat([values[1:], bootstrap_values.unsqueeze(0)], dim=0)
-        if batch.truncated_index.numel() > 0:  # (T, B) -> (T * B,) flat rows of the truncated steps
-            next_values.view(-1).index_put_((batch.truncated_index,), terminal_values)
-        return next_values * (1.0 - batch.terminated)
-
-    def _ends(self, batch: TrajectorySamples) -> th.Tensor:
-        return th.clamp(batch.terminated + batch.truncated, max=1.0)
-
-    def _discrete_terms(
-        self, batch: TrajectorySamples, phi: th.Tensor, stats_all: th.Tensor, latent_all: th.Tensor
-    ) -> UpdateTerms:
-        """Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate and its closed-form gradient, Q loss."""
-        n_steps, n_seg = batch.rewards.shape
-        n_rows = batch.n_rows
-        critic = self.policy.critic
-        assert isinstance(critic, QCritic)
-        q_all = critic(latent_all)  # (T * B + B + K, n_actions)
-        q_values = q_all[:n_rows]
-        with th.no_grad():
-            values_all = (F.softmax(stats_all, dim=-1) * q_all).sum(dim=-1)  # V = sum_a pi(a) Q(x, a)
-        actions = batch.actions.flatten().long()  # (T, B) -> (T * B,)
-        taken = actions.unsqueeze(1)  # (T * B, 1)
-        behaviour_log_probs = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
-        log_probs = F.log_softmax(phi, dim=-1)
-        q_taken = q_values.gather(1, taken).squeeze(1)
-        log_ratio = log_importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
-        ratio = importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
-        q_ret = retrace_targets(
-            batch.rewards,
-            self._next_values(values_all, batch),
-            q_taken.detach().view(n_steps, n_seg),
-            retrace_traces(log_ratio).view(n_steps, n_seg),  # min(1, rho), from the unclamped log-ratio
-            self._ends(batch),
-            self.gamma,
-        ).flatten()
-        surrogate, surrogate_grad = discrete_policy_gradient(
-            log_probs, behaviour_log_probs, actions, q_ret, q_values.detach(), self.truncation_clip
-        )
-        critic_loss = 0.5 * F.mse_loss(q_taken, q_ret)
-        return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
-
-    def _continuous_terms(
-        self, batch: TrajectorySamples, phi: th.Tensor, stats_all: th.Tensor, latent_all: th.Tensor
-    ) -> UpdateTerms:
-        """Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate and its gradient, eq. 14 critic."""
-        n_steps, n_seg = batch.rewards.shape
-        n_rows = batch.n_rows
-        distribution, critic = self.policy.distribution, self.policy.critic
-        assert isinstance(distribution, DiagGaussian) and isinstance(critic, StochasticDuelingCritic)
-        actions = batch.actions.reshape(n_rows, -1)  # (T, B, d) -> (T * B, d)
-        behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
-        sampled = distribution.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
-        sdn_samples = distribution.sample(phi, self.n_sdn_samples)  # u_i ~ pi(.|x_t), (n, T * B, d)
-        # (2, T * B, d) -> Q~ (2, T * B): at the taken and at the sampled action
-        q_tilde, values = critic(latent_all[:n_rows], th.stack([actions, sampled]), sdn_samples)
-        q_taken, q_sampled = q_tilde
-        with th.no_grad():
-            extra_values = critic.values(None, latent_all[n_rows:])  # (B + K,)
-        log_prob_taken = distribution.log_prob(phi, actions)
-        log_prob_sampled = distribution.log_prob(phi, sampled)
-        behaviour_log_prob_taken = distribution.behaviour_log_prob(behaviour_stats, actions)
-        ratio = importance_ratio(log_prob_taken, behaviour_log_prob_taken)
-        next_values = self._next_values(th.cat([values.detach(), extra_values]), batch)
-        ends = self._ends(batch)
-        q_taken_tb = q_taken.detach().view(n_steps, n_seg)
-        # min(1, rho^(1/d)) from the unclamped log-ratio: a clamped one would put a floor exp(-20/d) under the traces
-        log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)
-        traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)
-        q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, self.gamma).flatten()
-        q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, self.gamma).flatten()
-        surrogate, surrogate_grad = continuous_policy_gradient(
-            log_prob_taken,
-            behaviour_log_prob_taken,
-            q_opc,
-            log_prob_sampled,
-            distribution.behaviour_log_prob(behaviour_stats, sampled),
-            q_sampled,
-            values,
-            self.truncation_clip,
-            distribution.log_prob_gradient(phi, actions),
-            distribution.log_prob_gradient(phi, sampled),
-        )
-        # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V (the clamped rho is exact to exp(-20) here)
-        value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()
-        critic_loss = 0.5 * (F.mse_loss(q_taken, q_ret) + F.mse_loss(values, value_target))
-        return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
 
     # ------------------------------------------------------------------ saving
 

@@ -7,7 +7,8 @@ Notation (Wang et al., 2017, arXiv:1611.01224), all tensors time-major ``(T, B)`
 paper                             code                        where
 ================================  ==========================  ===========================
 log rho_t                         ``log_importance_ratio``    eq. 3, unclamped
-rho_t = pi(a_t|x_t)/mu(a_t|x_t)   ``importance_ratio``        eq. 3, log-ratio clamped
+rho_t = pi(a_t|x_t)/mu(a_t|x_t)   ``importance_ratio``,       eq. 3, log-ratio clamped
+                                  ``ratio_from_log``
 rho_bar_t = min(c, rho_t)         ``min(c, rho)``             eq. 7-9 (truncated weight)
 c_t (trace) = min(1, rho_t)       ``retrace_traces``          eq. 5, discrete (d = 1)
 c_t = min(1, rho_t ** (1/d))      ``retrace_traces``          Algorithm 3, continuous
@@ -53,7 +54,18 @@ def importance_ratio(log_prob: th.Tensor, behaviour_log_prob: th.Tensor) -> th.T
     :param behaviour_log_prob: ``log mu(a|x)`` (same shape)
     :return: the ratio ``rho``, same shape, no gradient
     """
-    return th.exp(log_importance_ratio(log_prob, behaviour_log_prob).clamp(-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP))
+    return ratio_from_log(log_importance_ratio(log_prob, behaviour_log_prob))
+
+
+def ratio_from_log(log_ratio: th.Tensor) -> th.Tensor:
+    """
+    ``rho = exp(log rho)`` with the log-ratio clamped to ``[-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP]``: the ratio of
+    :func:`importance_ratio` from a log-ratio already computed (see there for when the clamp is harmless).
+
+    :param log_ratio: ``log rho`` (any shape), from :func:`log_importance_ratio`
+    :return: the ratio ``rho``, same shape
+    """
+    return th.exp(log_ratio.clamp(-LOG_RATIO_CLAMP, LOG_RATIO_CLAMP))
 
 
 def retrace_traces(log_ratio: th.Tensor, action_dim: int = 1) -> th.Tensor:

@@ -42,30 +42,30 @@ MUTANTS = [
     # ---------------------------------------------------------------- acer.py: what train() feeds the pieces
     Mutant(
         "M01",
-        "sb3_acer/acer.py",
-        "            q_opc,\n",
-        "            q_ret,\n",
+        "sb3_acer/terms.py",
+        "        q_opc,\n",
+        "        q_ret,\n",
         "eq. 16: Q^ret instead of Q_opc in the continuous policy gradient",
     ),
     Mutant(
         "M02",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()",
         "value_target = ((q_ret - q_taken) + values).detach()",
         "eq. 14: the min(1, rho) weight of the value target dropped",
     ),
     Mutant(
         "M03",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)",
         "traces = retrace_traces(log_ratio).view(n_steps, n_seg)",
         "continuous traces without the 1/d root",
     ),
     Mutant(
         "M04",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "retrace_traces(log_ratio).view(n_steps, n_seg),  # min(1, rho)",
-        "th.clamp(ratio, max=self.truncation_clip).view(n_steps, n_seg),  # min(1, rho)",
+        "th.clamp(ratio, max=truncation_clip).view(n_steps, n_seg),  # min(1, rho)",
         "discrete traces min(c, rho) instead of min(1, rho)",
     ),
     Mutant(
@@ -105,16 +105,16 @@ MUTANTS = [
     ),
     Mutant(
         "M10",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "return next_values * (1.0 - batch.terminated)",
-        "return next_values * (1.0 - self._ends(batch))",
+        "return next_values * (1.0 - episode_ends(batch))",
         "truncations bootstrap 0 instead of V of the terminal observation",
     ),
     Mutant(
         "M11",
-        "sb3_acer/acer.py",
-        "        ends = self._ends(batch)\n",
-        "        ends = batch.terminated\n",
+        "sb3_acer/terms.py",
+        "    ends = episode_ends(batch)\n",
+        "    ends = batch.terminated\n",
         "continuous traces not cut at truncations",
     ),
     Mutant(
@@ -133,21 +133,21 @@ MUTANTS = [
     ),
     Mutant(
         "M14",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "distribution.behaviour_log_prob(behaviour_stats, sampled),",
         "log_prob_sampled,",
         "eq. 16: rho' of the sampled action taken as 1",
     ),
     Mutant(
         "M15",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "next_values = th.cat([values[1:], bootstrap_values.unsqueeze(0)], dim=0)",
         "next_values = th.cat([values[:-1], bootstrap_values.unsqueeze(0)], dim=0)",
         "V(x_{t+1}) off by one step",
     ),
     Mutant(
         "M16",
-        "sb3_acer/acer.py",
+        "sb3_acer/terms.py",
         "value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()",
         "value_target = th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values",
         "eq. 14: the value target not detached (the V loss pulls on Q~ and on its own target)",
@@ -170,9 +170,9 @@ MUTANTS = [
     ),
     Mutant(
         "M36",
-        "sb3_acer/acer.py",
-        "        log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)\n",
-        "        log_ratio = th.log(ratio)\n",
+        "sb3_acer/terms.py",
+        "    traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)\n",
+        "    traces = retrace_traces(th.log(ratio), distribution.action_dim).view(n_steps, n_seg)\n",
         "continuous traces fed the clamped ratio (the trace floor, wired in train())",
     ),
     # ---------------------------------------------------------------- targets.py
@@ -239,6 +239,13 @@ MUTANTS = [
         "taken_coef = truncated_weight * (q_opc.detach() - values)  # d truncated / d log pi(a_t), (N,)",
         "taken_coef = (q_opc.detach() - values)  # d truncated / d log pi(a_t), (N,)",
         "eq. 16: the truncated weight min(c, rho) dropped from the continuous gradient",
+    ),
+    Mutant(
+        "M46",
+        "sb3_acer/acer.py",
+        '"trust_region_active": (g != z).any(dim=-1).float().mean(),',
+        '"trust_region_active": (g == z).any(dim=-1).float().mean(),',
+        "the trust-region diagnostic counts the states where it does not bind",
     ),
     # ---------------------------------------------------------------- policies.py, critics.py, distributions.py
     Mutant(

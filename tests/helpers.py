@@ -215,20 +215,20 @@ def hyperparameters(model: BaseAlgorithm) -> dict[str, Any]:
 
 def spy_log_ratios(monkeypatch: Any) -> list[Any]:
     """
-    Record every log importance ratio ``train()`` computes (``sb3_acer.acer.log_importance_ratio``), in call order.
+    Record every log importance ratio ``train()`` computes (``sb3_acer.terms.log_importance_ratio``), in call order.
 
     :param monkeypatch: pytest's fixture; the spy is removed with it
     :return: the list the log-ratios are appended to
     """
-    import sb3_acer.acer as acer_module
+    import sb3_acer.terms as terms_module
 
     log_ratios: list[Any] = []
-    log_importance_ratio = acer_module.log_importance_ratio
+    log_importance_ratio = terms_module.log_importance_ratio
 
     def spy(log_prob: Any, behaviour_log_prob: Any) -> Any:
         out = log_importance_ratio(log_prob, behaviour_log_prob)
         log_ratios.append(out)
         return out
 
-    monkeypatch.setattr(acer_module, "log_importance_ratio", spy)
+    monkeypatch.setattr(terms_module, "log_importance_ratio", spy)
     return log_ratios

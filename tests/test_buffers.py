@@ -20,6 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_acer import ACER
 from sb3_acer.buffers import DictTrajectoryReplayBuffer, TrajectoryReplayBuffer, TrajectorySamples
+from sb3_acer.terms import next_state_values
 
 TINY = dict(net_arch=[16])
 
@@ -206,7 +207,7 @@ def check_next_values(model: ACER, batch: TrajectorySamples) -> th.Tensor:
     with th.no_grad():
         stats_all, latent_all = model.policy.statistics(batch.observations)
         values_all = model.policy.critic.values(stats_all, latent_all)
-        next_values = model._next_values(values_all, batch)
+        next_values = next_state_values(values_all, batch)
     steps = batch.observations[:n_rows].cpu().numpy()
     following = steps + np.array([1, 1, 0], dtype=np.float32)  # [c, s, i] -> [c + 1, s + 1, i]
     expected = _values(model, following).view(n_steps, n_seg) * (1.0 - batch.terminated)

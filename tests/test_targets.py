@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_acer.targets import LOG_RATIO_CLAMP, importance_ratio, log_importance_ratio, retrace_targets, retrace_traces
+from sb3_acer.targets import (
+    LOG_RATIO_CLAMP,
+    importance_ratio,
+    log_importance_ratio,
+    ratio_from_log,
+    retrace_targets,
+    retrace_traces,
+)
 
 
 def _random_inputs(n_steps: int, n_seg: int, seed: int) -> dict[str, np.ndarray]:
@@ -191,6 +198,15 @@ def test_importance_ratio_is_finite_for_extreme_log_probs() -> None:
         assert rho[4] == 1.0
         # c / rho and rho / c stay finite as well (the surrogates divide by rho)
         assert th.isfinite(10.0 / rho).all()
+
+
+def test_ratio_from_log_is_the_clamped_exponential() -> None:
+    """Reference: numpy exp(clip(log rho, -20, 20)), inside and far outside the clamp, and the ratio of the pair."""
+    log_ratio = np.array([-400.0, -21.0, -20.0, -3.5, 0.0, 2.25, 19.5, 20.0, 55.0])
+    got = ratio_from_log(th.as_tensor(log_ratio)).numpy()
+    np.testing.assert_allclose(got, np.exp(np.clip(log_ratio, -20.0, 20.0)), rtol=1e-12)
+    log_pi, log_mu = th.tensor([-1e4, -0.3, -2.0]), th.tensor([0.0, -1.1, -1e4])
+    assert th.equal(ratio_from_log(log_importance_ratio(log_pi, log_mu)), importance_ratio(log_pi, log_mu))
 
 
 def test_importance_ratio_carries_no_gradient() -> None:

@@ -23,6 +23,7 @@ from torch.distributions import Normal, kl_divergence
 from torch.nn import functional as F
 
 import sb3_acer.acer as acer_module
+import sb3_acer.terms as terms_module
 from sb3_acer import ACER
 from sb3_acer.buffers import TrajectorySamples
 
@@ -497,14 +498,14 @@ def test_continuous_traces_far_off_policy_have_no_floor(monkeypatch: pytest.Monk
     with th.no_grad():
         model.policy.action_net.bias.add_(6.0)  # the mean moves by 6 std of mu or more: log rho of -20 and below
     calls: list[tuple[th.Tensor, int, th.Tensor]] = []
-    retrace_traces = acer_module.retrace_traces
+    retrace_traces = terms_module.retrace_traces
 
     def spy(log_ratio: th.Tensor, action_dim: int = 1) -> th.Tensor:
         out = retrace_traces(log_ratio, action_dim)
         calls.append((log_ratio, action_dim, out))
         return out
 
-    monkeypatch.setattr(acer_module, "retrace_traces", spy)
+    monkeypatch.setattr(terms_module, "retrace_traces", spy)
     batch = model.replay_buffer.sample(16, n_steps=model.n_steps)
     n_rows, d = batch.rewards.numel(), 2
     with th.no_grad():  # the policy that the update evaluates, before its optimizer step

@@ -1,0 +1,191 @@
+"""
+The action-space specific terms of one ACER update: what Algorithms 2 (Discrete) and 3 (Box) feed the pure pieces of
+:mod:`sb3_acer.targets` and :mod:`sb3_acer.surrogates` from a replayed or on-policy batch, and the critic loss.
+
+``ACER._update`` chooses :func:`discrete_terms` or :func:`continuous_terms` once, from the action space; both take the
+batch's forward pass (``stats_all``, ``latent_all``: one row per step of the segments, then the bootstrap and the
+terminal observations, ``T * B + B + K`` rows) and return an :class:`UpdateTerms`, one row per state (``N = T * B``).
+
+Notation (Wang et al., 2017, arXiv:1611.01224):
+
+==================================  ======================  ===================================
+paper                               code                    where
+==================================  ======================  ===================================
+V(x_{t+1})                          ``next_state_values``   bootstrap value (0 if terminated)
+Q(x_t, a_t), Q~(x_t, a_t)           ``q_taken``             Algorithm 2 / eq. 13 (SDN)
+Q^ret                               ``q_ret``               eq. 5
+Q^opc                               ``q_opc``               eq. 21 (continuous policy gradient)
+c_t = min(1, rho_t^(1/d))           ``traces``              eq. 5, Algorithm 3 (d = 1: discrete)
+a'_t ~ pi(.|x_t)                    ``sampled``             eq. 16 (bias correction sample)
+u_1..u_n ~ pi(.|x_t)                ``sdn_samples``         eq. 13 (SDN average advantage)
+(Q^ret - Q~)^2 + (V_target - V)^2   ``critic_loss``         eq. 14, Algorithm 3
+==================================  ======================  ===================================
+"""
+
+from typing import NamedTuple
+
+import torch as th
+from torch.nn import functional as F
+
+from sb3_acer.buffers import TrajectorySamples
+from sb3_acer.critics import QCritic, StochasticDuelingCritic
+from sb3_acer.distributions import DiagGaussian
+from sb3_acer.policies import ACERPolicy
+from sb3_acer.surrogates import PolicySurrogate, continuous_policy_gradient, discrete_policy_gradient
+from sb3_acer.targets import log_importance_ratio, ratio_from_log, retrace_targets, retrace_traces
+
+
+class UpdateTerms(NamedTuple):
+    """The action-space specific terms of an update, one row per state (``N = T * B``)."""
+
+    surrogate: PolicySurrogate  # per-state truncated and correction objectives, (N,) each
+    surrogate_grad: th.Tensor  # their gradient w.r.t. phi, (N, p)
+    q_taken: th.Tensor  # Q(x_t, a_t) (Box: Q~), with the critic's gradient, (N,)
+    q_ret: th.Tensor  # Retrace targets, (N,)
+    critic_loss: th.Tensor  # scalar
+    ratio: th.Tensor  # rho_t, (N,)
+
+
+def next_state_values(values_all: th.Tensor, batch: TrajectorySamples) -> th.Tensor:
+    """
+    ``V(x_{t+1})`` of every step: 0 where the episode terminated, V of the terminal observation
+    where it was truncated, else V of the next row (the bootstrap observation at ``t = T - 1``).
+
+    :param values_all: V of every row of the batch, ``(T * B + B + K,)``
+    :return: ``(T, B)``
+    """
+    values, bootstrap_values, terminal_values = batch.split_rows(values_all)
+    # (T, B): rows 1..T-1 followed by the bootstrap row
+    next_values = th.cat([values[1:], bootstrap_values.unsqueeze(0)], dim=0)
+    if batch.truncated_index.numel() > 0:  # (T, B) -> (T * B,) flat rows of the truncated steps
+        next_values.view(-1).index_put_((batch.truncated_index,), terminal_values)
+    return next_values * (1.0 - batch.terminated)
+
+
+def episode_ends(batch: TrajectorySamples) -> th.Tensor:
+    """
+    1.0 where the episode ended at step ``t``, terminated or truncated: where the Retrace traces are cut.
+
+    :param batch: the segments
+    :return: ``(T, B)``
+    """
+    return th.clamp(batch.terminated + batch.truncated, max=1.0)
+
+
+def discrete_terms(
+    policy: ACERPolicy,
+    batch: TrajectorySamples,
+    phi: th.Tensor,
+    stats_all: th.Tensor,
+    latent_all: th.Tensor,
+    gamma: float,
+    truncation_clip: float,
+    n_sdn_samples: int,
+) -> UpdateTerms:
+    """
+    Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate and its closed-form gradient, Q loss.
+
+    :param policy: the ACER policy (its distribution and critic)
+    :param batch: the segments, time-major ``(T, B)``
+    :param phi: the policy statistics of the ``T * B`` states, detached, ``(T * B, p)``
+    :param stats_all: the policy statistics of every row, ``(T * B + B + K, p)``
+    :param latent_all: the critic's latent features of every row, ``(T * B + B + K, latent_dim)``
+    :param gamma: discount factor
+    :param truncation_clip: importance-weight truncation ``c`` (eq. 9)
+    :param n_sdn_samples: SDN samples ``n`` (eq. 13; Box actions only)
+    :return: the terms
+    """
+    n_steps, n_seg = batch.rewards.shape
+    n_rows = batch.n_rows
+    critic = policy.critic
+    assert isinstance(critic, QCritic)
+    q_all = critic(latent_all)  # (T * B + B + K, n_actions)
+    q_values = q_all[:n_rows]
+    with th.no_grad():
+        values_all = (F.softmax(stats_all, dim=-1) * q_all).sum(dim=-1)  # V = sum_a pi(a) Q(x, a)
+    actions = batch.actions.flatten().long()  # (T, B) -> (T * B,)
+    taken = actions.unsqueeze(1)  # (T * B, 1)
+    behaviour_log_probs = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, n_actions) -> (T * B, n_actions)
+    log_probs = F.log_softmax(phi, dim=-1)
+    q_taken = q_values.gather(1, taken).squeeze(1)
+    log_ratio = log_importance_ratio(log_probs.gather(1, taken), behaviour_log_probs.gather(1, taken)).squeeze(1)
+    ratio = ratio_from_log(log_ratio)
+    q_ret = retrace_targets(
+        batch.rewards,
+        next_state_values(values_all, batch),
+        q_taken.detach().view(n_steps, n_seg),
+        retrace_traces(log_ratio).view(n_steps, n_seg),  # min(1, rho), from the unclamped log-ratio
+        episode_ends(batch),
+        gamma,
+    ).flatten()
+    surrogate, surrogate_grad = discrete_policy_gradient(
+        log_probs, behaviour_log_probs, actions, q_ret, q_values.detach(), truncation_clip
+    )
+    critic_loss = 0.5 * F.mse_loss(q_taken, q_ret)
+    return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
+
+
+def continuous_terms(
+    policy: ACERPolicy,
+    batch: TrajectorySamples,
+    phi: th.Tensor,
+    stats_all: th.Tensor,
+    latent_all: th.Tensor,
+    gamma: float,
+    truncation_clip: float,
+    n_sdn_samples: int,
+) -> UpdateTerms:
+    """
+    Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate and its gradient, eq. 14 critic.
+
+    :param policy: the ACER policy (its distribution and critic)
+    :param batch: the segments, time-major ``(T, B)``
+    :param phi: the policy statistics of the ``T * B`` states, detached, ``(T * B, p)``
+    :param stats_all: the policy statistics of every row, ``(T * B + B + K, p)``
+    :param latent_all: the critic's latent features of every row, ``(T * B + B + K, latent_dim)``
+    :param gamma: discount factor
+    :param truncation_clip: importance-weight truncation ``c`` (eq. 9)
+    :param n_sdn_samples: SDN samples ``n`` (eq. 13; Box actions only)
+    :return: the terms
+    """
+    n_steps, n_seg = batch.rewards.shape
+    n_rows = batch.n_rows
+    distribution, critic = policy.distribution, policy.critic
+    assert isinstance(distribution, DiagGaussian) and isinstance(critic, StochasticDuelingCritic)
+    actions = batch.actions.reshape(n_rows, -1)  # (T, B, d) -> (T * B, d)
+    behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
+    sampled = distribution.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
+    sdn_samples = distribution.sample(phi, n_sdn_samples)  # u_i ~ pi(.|x_t), (n, T * B, d)
+    # (2, T * B, d) -> Q~ (2, T * B): at the taken and at the sampled action
+    q_tilde, values = critic(latent_all[:n_rows], th.stack([actions, sampled]), sdn_samples)
+    q_taken, q_sampled = q_tilde
+    with th.no_grad():
+        extra_values = critic.values(None, latent_all[n_rows:])  # (B + K,)
+    log_prob_taken = distribution.log_prob(phi, actions)
+    log_prob_sampled = distribution.log_prob(phi, sampled)
+    behaviour_log_prob_taken = distribution.behaviour_log_prob(behaviour_stats, actions)
+    log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)
+    ratio = ratio_from_log(log_ratio)
+    next_values = next_state_values(th.cat([values.detach(), extra_values]), batch)
+    ends = episode_ends(batch)
+    q_taken_tb = q_taken.detach().view(n_steps, n_seg)
+    # min(1, rho^(1/d)) from the unclamped log-ratio: a clamped one would put a floor exp(-20/d) under the traces
+    traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)
+    q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, gamma).flatten()
+    q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, gamma).flatten()
+    surrogate, surrogate_grad = continuous_policy_gradient(
+        log_prob_taken,
+        behaviour_log_prob_taken,
+        q_opc,
+        log_prob_sampled,
+        distribution.behaviour_log_prob(behaviour_stats, sampled),
+        q_sampled,
+        values,
+        truncation_clip,
+        distribution.log_prob_gradient(phi, actions),
+        distribution.log_prob_gradient(phi, sampled),
+    )
+    # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V (the clamped rho is exact to exp(-20) here)
+    value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()
+    critic_loss = 0.5 * (F.mse_loss(q_taken, q_ret) + F.mse_loss(values, value_target))
+    return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
