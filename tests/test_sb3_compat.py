@@ -244,6 +244,7 @@ def test_tensorboard(tmp_path: Path, env_id: str) -> None:
         "ratio_above_c",
         "kl_to_average",
         "trust_region_adjustment",
+        "trust_region_active",
         "explained_variance",
         "grad_norm",
     }
@@ -358,8 +359,10 @@ def test_on_policy_and_no_trust_region(env_id: str) -> None:
     _, logger = run(trust_region=False)
     assert len(logger.records["train/trust_region_adjustment"]) == 12
     assert all(value == 0.0 for value in logger.records["train/trust_region_adjustment"])
+    assert all(value == 0.0 for value in logger.records["train/trust_region_active"])
     _, logger = run(trust_region=True, trust_region_delta=1e-8)
     assert max(logger.records["train/trust_region_adjustment"]) > 0.0
+    assert max(logger.records["train/trust_region_active"]) > 0.0
 
 
 # ---------------------------------------------------------------------------------------------- Box actions

@@ -12,6 +12,7 @@ from scipy.optimize import minimize
 
 import sb3_acer.acer as acer_module
 from sb3_acer import ACER
+from sb3_acer.acer import DIAGNOSTICS
 from sb3_acer.trust_region import trust_region_projection
 
 
@@ -154,7 +155,8 @@ def _one_update(model: ACER, batch, state, ent_coef: float, monkeypatch: pytest.
     monkeypatch.setattr(acer_module, "trust_region_projection", capture)
     th.manual_seed(0)
     np.random.seed(0)
-    model._update(batch)
+    values = model._update(batch)
+    captured["active"] = th.tensor(float(values[DIAGNOSTICS.index("trust_region_active")]))
     captured["weight"] = model.policy.action_net.weight.detach().clone()
     captured["bias"] = model.policy.action_net.bias.detach().clone()
     return captured
@@ -186,6 +188,9 @@ def test_entropy_bonus_reaches_the_projected_update(trained_acer, monkeypatch: p
     again = _one_update(model, batch, state, 0.0, monkeypatch)
     bonus = _one_update(model, batch, state, 0.5, monkeypatch)
     assert not th.equal(base["z"], base["g"])  # the trust region binds
+    # train/trust_region_active: the share of states with k . g > delta (eq. 12's max(0, .) positive), here 0 < . < 1
+    binding = ((base["k"] * base["g"]).sum(dim=-1) > model.trust_region_delta).double().mean()
+    assert 0.0 < float(binding) < 1.0 and float(base["active"]) == pytest.approx(float(binding), abs=1e-6)
     assert th.equal(base["weight"], again["weight"]) and th.equal(base["bias"], again["bias"])
     np.testing.assert_allclose((bonus["g"] - base["g"]).double().numpy(), 0.5 * entropy_grad.numpy(), rtol=1e-4, atol=1e-6)
     assert (bonus["weight"] - base["weight"]).abs().max() > 1e-5
