@@ -82,6 +82,16 @@ DEFAULT_THRESHOLDS = {
 WINDOW = 10  # episodes in the moving mean of training returns (threshold and curves)
 DISCRETE_ONLY, BOX_ONLY = {"dqn", "qrdqn"}, {"sac", "td3", "ddpg", "tqc", "crossq"}
 EVAL_SEED_OFFSET = 10_000  # the evaluation env's seed: the run's seed + this
+DIAGNOSTIC_BINS = 20  # parts of a run over which the train/ diagnostics are averaged in its record
+#: ACER's train/ diagnostics in the table under each env: (key, statistic of the run, column title)
+DIAGNOSTIC_COLUMNS = (
+    ("trust_region_active", "mean", "states where the trust region binds (mean share)"),
+    ("trust_region_active", "nonzero", "train() calls where it binds"),
+    ("trust_region_adjustment", "mean", "mean ||g - z||"),
+    ("kl_to_average", "mean", "KL to average (mean)"),
+    ("truncated_weight", "final", "min(c, rho) (last tenth)"),
+    ("explained_variance", "final", "explained variance (last tenth)"),
+)
 
 
 @dataclass
@@ -210,6 +220,54 @@ class CurveCallback(BaseCallback):
         return True
 
 
+class DiagnosticsCallback(BaseCallback):
+    """
+    Record the ``train/`` values the algorithm logged in each ``train()`` call (ACER: ``DIAGNOSTICS``, such as
+    ``trust_region_active``), read from the logger at the first step after the call, before any dump clears them.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.steps: list[int] = []
+        self.values: dict[str, list[float]] = {}
+        self._n_updates = 0
+
+    def _on_step(self) -> bool:
+        n_updates = int(getattr(self.model, "_n_updates", 0))
+        if n_updates != self._n_updates:
+            self._n_updates = n_updates
+            self.steps.append(int(self.num_timesteps))
+            for key, value in self.logger.name_to_value.items():
+                if key.startswith("train/") and isinstance(value, (int, float, np.floating)):
+                    self.values.setdefault(key[len("train/") :], []).append(float(value))
+        return True
+
+
+def summarise_diagnostics(values: dict[str, list[float]], bins: int = DIAGNOSTIC_BINS) -> dict[str, dict[str, Any]]:
+    """
+    Per ``train/`` key: mean over the ``train()`` calls, mean over the last tenth of them, the share of calls with a
+    non-zero value (how often, e.g., the trust region bound at all) and the means of ``bins`` equal parts of the run.
+
+    :param values: the value of every ``train()`` call, per key (``DiagnosticsCallback.values``)
+    :param bins: parts of the run
+    :return: ``{key: {"mean", "final", "nonzero", "binned"}}``
+    """
+    summary = {}
+    for key, series in values.items():
+        array = np.asarray(series, dtype=float)
+        if array.size == 0:
+            continue
+        tail = array[-max(1, array.size // 10) :]
+        parts = np.array_split(array, min(bins, array.size))
+        summary[key] = {
+            "mean": float(array.mean()),
+            "final": float(tail.mean()),
+            "nonzero": float(np.mean(array != 0.0)),
+            "binned": [round(float(part.mean()), 6) for part in parts],
+        }
+    return summary
+
+
 def moving_mean(returns: list[float], window: int = WINDOW) -> np.ndarray:
     """Mean of the last ``window`` returns (fewer at the start) after each episode."""
     cumsum = np.cumsum(np.concatenate([[0.0], np.asarray(returns, dtype=float)]))
@@ -253,8 +311,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         assert raw is not None, f"no hyperparameters for {spec.env_id} in {yaml_path(spec.algo, spec.acer_yml)}"
         with tempfile.TemporaryDirectory(prefix="benchmark-") as log_folder:
             manager, model, command = build(spec, Path(log_folder))
-            curve = CurveCallback()
-            manager.callbacks.append(curve)
+            curve, diagnostics = CurveCallback(), DiagnosticsCallback()
+            manager.callbacks += [curve, diagnostics]
             start = time.perf_counter()
             manager.learn(model)  # model.learn(n_timesteps, callback=the zoo's callbacks), then the env is closed
             wall = time.perf_counter() - start
@@ -275,6 +333,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             peak_mem_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             curve_steps=curve.steps,
             curve_returns=[round(r, 4) for r in curve.returns],
+            train_diagnostics=summarise_diagnostics(diagnostics.values),
         )
     except Exception as error:  # a failed run must not stop the others
         record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=3)}"
@@ -406,6 +465,26 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
     return "\n".join(lines)
 
 
+def diagnostics_table(env_id: str, runs: list[dict[str, Any]]) -> str:
+    """Markdown table of ACER's ``train/`` diagnostics per seed of one env ("" when no run recorded them)."""
+    acer = sorted((r for r in runs if r["algo"] == "acer" and r.get("train_diagnostics")), key=lambda r: r["seed"])
+    if not acer:
+        return ""
+    lines = [
+        f"ACER's `train/` diagnostics on {env_id}, over every `train()` call of each run:",
+        "",
+        "| seed | " + " | ".join(title for _, _, title in DIAGNOSTIC_COLUMNS) + " |",
+        "|---" * (len(DIAGNOSTIC_COLUMNS) + 1) + "|",
+    ]
+    for run in acer:
+        cells = []
+        for key, statistic, _ in DIAGNOSTIC_COLUMNS:
+            value = run["train_diagnostics"].get(key, {}).get(statistic)
+            cells.append("-" if value is None else f"{value:.3g}")
+        lines.append(f"| {run['seed']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def report(records: list[dict[str, Any]], args: argparse.Namespace) -> str:
     """All env tables, with how they were made."""
     ok = [r for r in records if "error" not in r]
@@ -428,7 +507,10 @@ def report(records: list[dict[str, Any]], args: argparse.Namespace) -> str:
         "own worker process (a fresh process per run, Python and torch included). Ratios below 1 in steps to threshold "
         "and above 1 in steps/s favour ACER."
     )
-    tables = [env_table(env_id, [r for r in ok if r["env"] == env_id], args.algos) for env_id in args.envs]
+    tables = []
+    for env_id in args.envs:
+        runs = [r for r in ok if r["env"] == env_id]
+        tables += [env_table(env_id, runs, args.algos), diagnostics_table(env_id, runs)]
     failed = [
         f"- FAILED {r['env']} {r['algo']} seed {r['seed']}: {r['error'].splitlines()[0]}" for r in records if "error" in r
     ]

@@ -13,6 +13,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rl_zoo3")
@@ -178,6 +179,9 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
     table = (out / "table.md").read_text()
     assert "### CartPole-v1" in table and "| acer |" in table and "| a2c |" in table
     assert "| acer |" in result.stdout
+    acer_record = next(r for r in records if r["algo"] == "acer")
+    assert 0.0 <= acer_record["train_diagnostics"]["trust_region_active"]["mean"] <= 1.0
+    assert "ACER's `train/` diagnostics on CartPole-v1" in table
     assert (out / "curves_CartPole-v1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     # the same tables again from the JSONL, without training; one algo selected
@@ -195,6 +199,46 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
         text=True,
     )
     assert twice.returncode != 0 and "appears more than once" in twice.stderr
+
+
+def test_diagnostics_callback_records_every_train_call(benchmark: ModuleType, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    Reference: the ``train/`` values in the logger at the end of each ``ACER.train()`` call, captured by a spy on
+    ``train``. The callback must see each call once, with those values, and the summary must be their statistics.
+    """
+    from sb3_acer import ACER
+    from sb3_acer.acer import DIAGNOSTICS
+
+    model = ACER(
+        "MlpPolicy",
+        "CartPole-v1",
+        n_steps=5,
+        replay_start=0,
+        trust_region_delta=1e-3,
+        policy_kwargs=dict(net_arch=[16]),
+        seed=0,
+    )
+    logged: list[dict[str, float]] = []
+    train = model.train
+
+    def spy(gradient_steps: int, batch_size: int) -> None:
+        train(gradient_steps, batch_size)
+        logged.append({k[len("train/") :]: float(v) for k, v in model.logger.name_to_value.items() if k.startswith("train/")})
+
+    monkeypatch.setattr(model, "train", spy)
+    callback = benchmark.DiagnosticsCallback()
+    model.learn(300, callback=callback)
+    # the last call's values are read at the next step, which a learn() ending on a train() never takes
+    assert len(logged) == 300 // 5 and len(callback.steps) == len(logged) - 1
+    assert set(DIAGNOSTICS) <= set(callback.values)
+    for key in DIAGNOSTICS:
+        assert callback.values[key] == [values[key] for values in logged[:-1]], key
+    active = np.array(callback.values["trust_region_active"])
+    assert ((0.0 <= active) & (active <= 1.0)).all() and active.max() > 0.0  # delta = 1e-3 binds
+    summary = benchmark.summarise_diagnostics(callback.values, bins=4)["trust_region_active"]
+    assert summary["mean"] == pytest.approx(active.mean()) and summary["nonzero"] == pytest.approx(np.mean(active != 0))
+    assert summary["final"] == pytest.approx(active[-(active.size // 10) :].mean())
+    assert summary["binned"] == pytest.approx([part.mean() for part in np.array_split(active, 4)], abs=1e-6)
 
 
 def test_benchmark_throughput_smoke(tmp_path: Path) -> None:
