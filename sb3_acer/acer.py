@@ -36,10 +36,11 @@ from sb3_acer.buffers import (
     check_replay_buffer,
     select_replay_buffer,
 )
+from sb3_acer.distributions import CategoricalLogits
 from sb3_acer.policies import ACERPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_acer.recurrent import ACERLstmPolicy, CnnLstmPolicy, MlpLstmPolicy, MultiInputLstmPolicy
-from sb3_acer.terms import continuous_terms, discrete_terms
-from sb3_acer.trust_region import trust_region_projection
+from sb3_acer.terms import UpdateTerms, continuous_terms, discrete_terms
+from sb3_acer.trust_region import probability_trust_region, trust_region_projection
 from sb3_acer.utils import check_arguments, clip_grad_norm_, explained_variance
 
 SelfACER = TypeVar("SelfACER", bound="ACER")
@@ -100,6 +101,10 @@ class ACER(OffPolicyAlgorithm):
     :param truncation_clip: Importance-weight truncation constant ``c`` (eq. 9)
     :param trust_region: Project the policy gradient onto the trust region of the average policy (eq. 12)
     :param trust_region_delta: Trust-region radius ``delta`` (eq. 11)
+    :param trust_region_space: What the trust region acts on: ``"statistics"``, the distribution's statistics phi
+        (Categorical: the logits; Gaussian: the mean and log-std), or ``"probabilities"``, a Categorical's probability
+        vector (the paper's discrete example and OpenAI Baselines'). The same ``delta`` binds far more often on
+        probabilities
     :param average_decay: Decay ``alpha`` of the average policy network, ``theta_a <- alpha theta_a + (1 - alpha) theta``
     :param n_sdn_samples: Number of samples ``n`` of the stochastic dueling network (Box actions)
     :param lstm_burn_in: LSTM policies: steps before each replayed segment unrolled without gradient from the stored
@@ -145,6 +150,7 @@ class ACER(OffPolicyAlgorithm):
         truncation_clip: float = 10.0,
         trust_region: bool = True,
         trust_region_delta: float = 1.0,
+        trust_region_space: str = "statistics",
         average_decay: float = 0.99,
         n_sdn_samples: int = 5,
         lstm_burn_in: int = 0,
@@ -166,6 +172,7 @@ class ACER(OffPolicyAlgorithm):
             replay_start=replay_start,
             truncation_clip=truncation_clip,
             trust_region_delta=trust_region_delta,
+            trust_region_space=trust_region_space,
             average_decay=average_decay,
             n_sdn_samples=n_sdn_samples,
             action_noise=action_noise,
@@ -204,6 +211,7 @@ class ACER(OffPolicyAlgorithm):
         self.truncation_clip = truncation_clip
         self.trust_region = trust_region
         self.trust_region_delta = trust_region_delta
+        self.trust_region_space = trust_region_space
         self.average_decay = average_decay
         self.n_sdn_samples = n_sdn_samples
         self.lstm_burn_in = lstm_burn_in
@@ -219,6 +227,7 @@ class ACER(OffPolicyAlgorithm):
             replay_start=self.replay_start,
             truncation_clip=self.truncation_clip,
             trust_region_delta=self.trust_region_delta,
+            trust_region_space=self.trust_region_space,
             average_decay=self.average_decay,
             n_sdn_samples=self.n_sdn_samples,
             action_noise=self.action_noise,
@@ -227,6 +236,11 @@ class ACER(OffPolicyAlgorithm):
         )
         if not isinstance(self.action_space, (spaces.Discrete, spaces.Box)):
             raise ValueError(f"ACER supports Discrete and Box action spaces, got {self.action_space}")
+        if self.trust_region_space == "probabilities" and not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(
+                f"trust_region_space='probabilities' needs a Discrete action space, got {self.action_space} "
+                "(use 'statistics': the Gaussian's mean and log-std)"
+            )
         if self.buffer_size // self.n_envs < self.n_steps:
             raise ValueError(
                 f"buffer_size={self.buffer_size} holds {self.buffer_size // self.n_envs} steps per env, "
@@ -246,8 +260,14 @@ class ACER(OffPolicyAlgorithm):
             warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom `replay_buffer_class`")
             # learning-rate schedule, seeding, the replay buffer and the policy, on its device
             super()._setup_model()
-        #: the action-space specific terms of an update (Algorithm 2 or 3), chosen once
+        #: the action-space specific terms of an update (Algorithm 2 or 3) and the trust-region step, chosen once
         self._terms = discrete_terms if isinstance(self.action_space, spaces.Discrete) else continuous_terms
+        self._trust_region_step = {
+            "statistics": self._project_statistics,
+            "probabilities": self._project_probabilities,
+        }[self.trust_region_space]
+        if not self.trust_region:
+            self._trust_region_step = self._unprojected
         # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds
         self.train_freq = TrainFreq(self.n_steps, TrainFrequencyUnit.STEP)  # type: ignore[assignment]
         self._last_behaviour_stats: np.ndarray | None = None
@@ -427,20 +447,23 @@ class ACER(OffPolicyAlgorithm):
         stats_all, latent_all = self.policy.batch_statistics(batch)
         stats = stats_all[:n_rows]
         phi = stats.detach()  # the statistics on which g, k and z live
-        surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio = self._terms(
+        terms = self._terms(
             self.policy, batch, phi, stats_all, latent_all, self.gamma, self.truncation_clip, self.n_sdn_samples
+        )
+        surrogate, q_taken, q_ret, critic_loss, ratio = (
+            terms.surrogate,
+            terms.q_taken,
+            terms.q_ret,
+            terms.critic_loss,
+            terms.ratio,
         )
 
         entropy = distribution.entropy(phi)
         # g: gradient w.r.t. phi of each state's objective truncated + correction + ent_coef * entropy
-        g = surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)  # (T * B, p)
+        g = terms.surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)  # (T * B, p)
         average_stats = self.policy.batch_average_statistics(batch)
         kl = distribution.kl(average_stats, phi)
-        if self.trust_region:
-            k = distribution.kl_gradient(average_stats, phi)  # (T * B, p)
-            z = trust_region_projection(g, k, self.trust_region_delta)
-        else:
-            z = g
+        z, active = self._trust_region_step(g, terms, phi, average_stats)  # (T * B, p), (T * B,)
 
         # the gradient of -mean_t(z_t . phi_t) + q_coef * critic_loss: the projected step z back-propagated from phi
         # into the network as a mean over the T * B states, and the critic's gradient
@@ -457,7 +480,7 @@ class ACER(OffPolicyAlgorithm):
                 "ratio_above_c": (ratio > self.truncation_clip).float().mean(),
                 "kl_to_average": kl.mean(),
                 "trust_region_adjustment": (g - z).norm(dim=-1).mean(),
-                "trust_region_active": (g != z).any(dim=-1).float().mean(),  # the share of states where it binds
+                "trust_region_active": active.float().mean(),  # the share of states where it binds
                 "explained_variance": explained_variance(q_taken.flatten(), q_ret.flatten()),
                 "grad_norm": grad_norm,
                 "q_ret": q_ret.mean(),
@@ -472,6 +495,33 @@ class ACER(OffPolicyAlgorithm):
         self.policy.optimizer.step()
         self.policy.update_average(self.average_decay)
         return values
+
+    def _unprojected(
+        self, g: th.Tensor, terms: UpdateTerms, phi: th.Tensor, average_stats: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """``trust_region=False``: the step is ``g`` itself; it never binds."""
+        return g, th.zeros(g.shape[0], dtype=th.bool, device=g.device)
+
+    def _project_statistics(
+        self, g: th.Tensor, terms: UpdateTerms, phi: th.Tensor, average_stats: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Eq. 12 on the distribution's statistics ``phi`` (Categorical: logits; Gaussian: mean and log-std)."""
+        distribution = self.policy.distribution
+        k = distribution.kl_gradient(average_stats, phi)  # (T * B, p)
+        z = trust_region_projection(g, k, self.trust_region_delta)
+        return z, (g != z).any(dim=-1)
+
+    def _project_probabilities(
+        self, g: th.Tensor, terms: UpdateTerms, phi: th.Tensor, average_stats: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Eq. 12 on the probability vector of a Categorical policy (the paper's discrete example, Baselines')."""
+        distribution = self.policy.distribution
+        assert isinstance(distribution, CategoricalLogits) and terms.log_prob_grad is not None
+        # G: gradient w.r.t. log pi (as coordinates) of truncated + correction + ent_coef * entropy, (T * B, n_actions)
+        log_prob_grad = terms.log_prob_grad + self.ent_coef * distribution.entropy_log_prob_gradient(phi)
+        return probability_trust_region(
+            log_prob_grad, distribution.log_probs(phi), distribution.log_probs(average_stats), self.trust_region_delta
+        )
 
     # ------------------------------------------------------------------ saving
 
@@ -535,6 +585,7 @@ class ACER(OffPolicyAlgorithm):
             *super()._excluded_save_params(),
             "_last_behaviour_stats",
             "_terms",
+            "_trust_region_step",
             "_lstm_states",
             "_episode_starts",
             "_last_lstm_input",

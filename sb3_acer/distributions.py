@@ -118,6 +118,28 @@ class CategoricalLogits:
             entropy = -(probs * log_probs).sum(dim=-1, keepdim=True)
             return -probs * (log_probs + entropy)
 
+    def entropy_log_prob_gradient(self, stats: th.Tensor) -> th.Tensor:
+        """
+        :param stats: ``phi``, ``(N, n_actions)``
+        :return: the gradient of ``H = -sum_a pi(a) log pi(a)`` w.r.t. the log-probabilities as independent
+            coordinates, ``-pi (log pi + 1)``, ``(N, n_actions)``
+        """
+        with th.no_grad():
+            log_probs = F.log_softmax(stats, dim=-1)
+            return -log_probs.exp() * (log_probs + 1.0)
+
+    def logits_gradient(self, stats: th.Tensor, log_prob_grad: th.Tensor) -> th.Tensor:
+        """
+        Chain rule through ``log_softmax``: a gradient ``G`` w.r.t. the log-probabilities as independent coordinates
+        becomes ``G - pi sum(G)`` w.r.t. the logits ``phi``.
+
+        :param stats: ``phi``, ``(N, n_actions)``
+        :param log_prob_grad: ``G``, ``(N, n_actions)``
+        :return: the gradient w.r.t. ``phi``, ``(N, n_actions)``
+        """
+        with th.no_grad():
+            return log_prob_grad - F.softmax(stats, dim=-1) * log_prob_grad.sum(dim=-1, keepdim=True)
+
     def kl(self, average_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
         """
         :param average_stats: ``phi_avg``, ``(N, n_actions)``

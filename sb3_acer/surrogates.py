@@ -74,7 +74,7 @@ def discrete_policy_surrogate(
     return PolicySurrogate(truncated, correction, truncated_weight)
 
 
-def discrete_policy_gradient(
+def discrete_log_prob_gradient(
     log_probs: th.Tensor,
     behaviour_log_probs: th.Tensor,
     actions: th.Tensor,
@@ -83,22 +83,22 @@ def discrete_policy_gradient(
     truncation_clip: float,
 ) -> tuple[PolicySurrogate, th.Tensor]:
     """
-    :func:`discrete_policy_surrogate` and, in closed form (no autograd), the gradient ``g`` of each
-    row's ``truncated + correction`` w.r.t. the logits ``phi``, where ``log_probs = log_softmax(phi)``::
+    :func:`discrete_policy_surrogate` and, in closed form, the gradient ``G`` of each row's ``truncated + correction``
+    w.r.t. the log-probabilities ``log pi(a)`` taken as independent coordinates::
 
-        G(a) = d(truncated + correction) / d log pi(a)
-             = min(c, rho_t) 1[a = a_t] (Q^ret_t - V_t) + [1 - c / rho_t(a)]_+ pi(a) (Q(x_t, a) - V_t)
-        g(a) = G(a) - pi(a) sum_b G(b)        (chain rule through log_softmax)
+        G(a) = min(c, rho_t) 1[a = a_t] (Q^ret_t - V_t) + [1 - c / rho_t(a)]_+ pi(a) (Q(x_t, a) - V_t)
 
+    The gradient w.r.t. the logits is ``G(a) - pi(a) sum_b G(b)`` (``CategoricalLogits.logits_gradient``), the one
+    w.r.t. the probability vector ``G(a) / pi(a)`` (:func:`sb3_acer.trust_region.probability_trust_region`).
     :func:`discrete_policy_surrogate` with autograd is the reference it is tested against.
 
-    :param log_probs: ``log pi(.|x_t) = log_softmax(phi)``, ``(N, n_actions)``
+    :param log_probs: ``log pi(.|x_t)``, ``(N, n_actions)``
     :param behaviour_log_probs: ``log mu(.|x_t)``, ``(N, n_actions)``
     :param actions: taken actions ``a_t``, ``(N,)`` (integers)
     :param q_ret: Retrace targets, ``(N,)``
     :param q_values: ``Q(x_t, .)``, ``(N, n_actions)``
     :param truncation_clip: ``c`` >= 0
-    :return: the per-row surrogates (no gradient) and ``g``, ``(N, n_actions)``
+    :return: the per-row surrogates (no gradient) and ``G``, ``(N, n_actions)``
     """
     with th.no_grad():
         actions = actions.long().view(-1, 1)
@@ -112,8 +112,7 @@ def discrete_policy_gradient(
         truncated = truncated_grad.squeeze(1) * log_probs.gather(1, actions).squeeze(1)
         correction = (correction_grad * log_probs).sum(dim=-1)
         log_prob_grad = correction_grad.scatter_add(1, actions, truncated_grad)  # G, (N, n_actions)
-        grad = log_prob_grad - probs * log_prob_grad.sum(dim=-1, keepdim=True)
-    return PolicySurrogate(truncated, correction, truncated_weight.squeeze(1)), grad
+    return PolicySurrogate(truncated, correction, truncated_weight.squeeze(1)), log_prob_grad
 
 
 def continuous_policy_surrogate(

@@ -29,9 +29,9 @@ from torch.nn import functional as F
 
 from sb3_acer.buffers import TrajectorySamples
 from sb3_acer.critics import QCritic, StochasticDuelingCritic
-from sb3_acer.distributions import DiagGaussian
+from sb3_acer.distributions import CategoricalLogits, DiagGaussian
 from sb3_acer.policies import ACERPolicy
-from sb3_acer.surrogates import PolicySurrogate, continuous_policy_gradient, discrete_policy_gradient
+from sb3_acer.surrogates import PolicySurrogate, continuous_policy_gradient, discrete_log_prob_gradient
 from sb3_acer.targets import log_importance_ratio, ratio_from_log, retrace_targets, retrace_traces
 
 
@@ -44,6 +44,7 @@ class UpdateTerms(NamedTuple):
     q_ret: th.Tensor  # Retrace targets, (N,)
     critic_loss: th.Tensor  # scalar
     ratio: th.Tensor  # rho_t, (N,)
+    log_prob_grad: th.Tensor | None = None  # Discrete: the surrogates' gradient w.r.t. log pi as coordinates, (N, n)
 
 
 def next_state_values(values_all: th.Tensor, batch: TrajectorySamples) -> th.Tensor:
@@ -98,7 +99,7 @@ def discrete_terms(
     n_steps, n_seg = batch.rewards.shape
     n_rows = batch.n_rows
     critic = policy.critic
-    assert isinstance(critic, QCritic)
+    assert isinstance(critic, QCritic) and isinstance(policy.distribution, CategoricalLogits)
     q_all = critic(latent_all)  # (T * B + B + K, n_actions)
     q_values = q_all[:n_rows]
     with th.no_grad():
@@ -118,11 +119,12 @@ def discrete_terms(
         episode_ends(batch),
         gamma,
     ).flatten()
-    surrogate, surrogate_grad = discrete_policy_gradient(
+    surrogate, log_prob_grad = discrete_log_prob_gradient(
         log_probs, behaviour_log_probs, actions, q_ret, q_values.detach(), truncation_clip
     )
+    surrogate_grad = policy.distribution.logits_gradient(phi, log_prob_grad)  # (T * B, n_actions), w.r.t. the logits
     critic_loss = 0.5 * F.mse_loss(q_taken, q_ret)
-    return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio)
+    return UpdateTerms(surrogate, surrogate_grad, q_taken, q_ret, critic_loss, ratio, log_prob_grad)
 
 
 def continuous_terms(

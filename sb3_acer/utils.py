@@ -29,6 +29,10 @@ def explained_variance(prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
     return th.where(target_var > 0, 1.0 - (target - prediction).var(unbiased=False) / target_var.clamp_min(1e-12), 0.0)
 
 
+#: What the trust region (eq. 11-12) acts on: the distribution's statistics phi, or a Categorical's probability vector
+TRUST_REGION_SPACES = ("statistics", "probabilities")
+
+
 def check_arguments(
     n_steps: int,
     batch_size: int,
@@ -41,6 +45,7 @@ def check_arguments(
     action_noise: ActionNoise | None,
     buffer_size: int,
     lstm_burn_in: int = 0,
+    trust_region_space: str = "statistics",
 ) -> None:
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
@@ -63,6 +68,10 @@ def check_arguments(
         (
             np.isfinite(trust_region_delta) and trust_region_delta > 0,
             f"trust_region_delta must be > 0, got {trust_region_delta!r}",
+        ),
+        (
+            trust_region_space in TRUST_REGION_SPACES,
+            f"trust_region_space must be one of {', '.join(map(repr, TRUST_REGION_SPACES))}, got {trust_region_space!r}",
         ),
         (0.0 <= average_decay <= 1.0, f"average_decay (alpha) must be in [0, 1], got {average_decay!r}"),
         (

@@ -99,8 +99,8 @@ MUTANTS = [
     Mutant(
         "M09",
         "sb3_acer/acer.py",
-        "g = surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)",
-        "g = surrogate_grad",
+        "g = terms.surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)",
+        "g = terms.surrogate_grad",
         "the entropy term does not reach g",
     ),
     Mutant(
@@ -162,10 +162,8 @@ MUTANTS = [
     Mutant(
         "M18",
         "sb3_acer/acer.py",
-        "kl = distribution.kl(average_stats, phi)\n        if self.trust_region:\n"
-        "            k = distribution.kl_gradient(average_stats, phi)",
-        "kl = distribution.kl(average_stats, phi)\n        if self.trust_region:\n"
-        "            k = distribution.kl_gradient(stats_all[:n_rows].detach(), phi)",
+        "k = distribution.kl_gradient(average_stats, phi)  # (T * B, p)",
+        "k = distribution.kl_gradient(phi.clone(), phi)  # (T * B, p)",
         "k taken against the online policy itself instead of the average network",
     ),
     Mutant(
@@ -207,9 +205,9 @@ MUTANTS = [
     ),
     Mutant(
         "M23",
-        "sb3_acer/surrogates.py",
-        "grad = log_prob_grad - probs * log_prob_grad.sum(dim=-1, keepdim=True)",
-        "grad = log_prob_grad",
+        "sb3_acer/distributions.py",
+        "return log_prob_grad - F.softmax(stats, dim=-1) * log_prob_grad.sum(dim=-1, keepdim=True)",
+        "return log_prob_grad",
         "the chain rule through log_softmax dropped from g",
     ),
     Mutant(
@@ -243,9 +241,44 @@ MUTANTS = [
     Mutant(
         "M46",
         "sb3_acer/acer.py",
-        '"trust_region_active": (g != z).any(dim=-1).float().mean(),',
-        '"trust_region_active": (g == z).any(dim=-1).float().mean(),',
+        "return z, (g != z).any(dim=-1)",
+        "return z, (g == z).any(dim=-1)",
         "the trust-region diagnostic counts the states where it does not bind",
+    ),
+    Mutant(
+        "M47",
+        "sb3_acer/trust_region.py",
+        "k = -th.exp(th.clamp(log_p_avg - log_p, max=bound))",
+        "k = th.exp(th.clamp(log_p_avg - log_p, max=bound))",
+        "trust region on probabilities: the sign of k = -pi_avg / pi flipped",
+    ),
+    Mutant(
+        "M48",
+        "sb3_acer/acer.py",
+        "log_prob_grad = terms.log_prob_grad + self.ent_coef * distribution.entropy_log_prob_gradient(phi)",
+        "log_prob_grad = terms.log_prob_grad",
+        "trust region on probabilities: the entropy bonus does not reach the projected gradient",
+    ),
+    Mutant(
+        "M49",
+        "sb3_acer/trust_region.py",
+        "logits_step = probs * z - probs * (probs * z).sum(dim=-1, keepdim=True)",
+        "logits_step = probs * z",
+        "trust region on probabilities: the step not carried back through the softmax",
+    ),
+    Mutant(
+        "M50",
+        "sb3_acer/distributions.py",
+        "return -log_probs.exp() * (log_probs + 1.0)",
+        "return -log_probs.exp() * log_probs",
+        "the entropy's gradient w.r.t. log pi without its -pi term",
+    ),
+    Mutant(
+        "M51",
+        "sb3_acer/acer.py",
+        '            "probabilities": self._project_probabilities,',
+        '            "probabilities": self._project_statistics,',
+        "trust_region_space='probabilities' projects on the logits",
     ),
     # ---------------------------------------------------------------- policies.py, critics.py, distributions.py
     Mutant(

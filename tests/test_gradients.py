@@ -9,12 +9,12 @@ import torch as th
 from gymnasium import spaces
 from torch.nn import functional as F
 
-from sb3_acer.distributions import LOG_STD_MAX, LOG_STD_MIN, DiagGaussian
+from sb3_acer.distributions import LOG_STD_MAX, LOG_STD_MIN, CategoricalLogits, DiagGaussian
 from sb3_acer.policies import ACERPolicy
 from sb3_acer.surrogates import (
     continuous_policy_gradient,
     continuous_policy_surrogate,
-    discrete_policy_gradient,
+    discrete_log_prob_gradient,
     discrete_policy_surrogate,
 )
 
@@ -45,7 +45,7 @@ def _discrete_problem(n_rows: int, n_actions: int, seed: int) -> dict[str, th.Te
 
 @pytest.mark.parametrize("clip", [0.0, 0.5, 1.0, 10.0, 1e6])
 @pytest.mark.parametrize("n_actions", [2, 5])
-def test_discrete_policy_gradient_matches_autograd_of_the_surrogate(clip: float, n_actions: int) -> None:
+def test_discrete_log_prob_and_logits_gradients_match_autograd_of_the_surrogate(clip: float, n_actions: int) -> None:
     """Reference: discrete_policy_surrogate (its values) and autograd of its truncated + correction w.r.t. the logits."""
     for seed in range(3):
         p = _discrete_problem(64, n_actions, seed)
@@ -55,12 +55,31 @@ def test_discrete_policy_gradient_matches_autograd_of_the_surrogate(clip: float,
             surrogate = discrete_policy_surrogate(F.log_softmax(logits, dim=-1), *args)
             return surrogate.truncated + surrogate.correction
 
-        reference = discrete_policy_surrogate(F.log_softmax(p["logits"], dim=-1), *args)
-        surrogate, grad = discrete_policy_gradient(F.log_softmax(p["logits"], dim=-1), *args)
+        def log_prob_objective(log_probs: th.Tensor, args=args) -> th.Tensor:
+            surrogate = discrete_policy_surrogate(log_probs, *args)
+            return surrogate.truncated + surrogate.correction
+
+        log_probs = F.log_softmax(p["logits"], dim=-1)
+        reference = discrete_policy_surrogate(log_probs, *args)
+        surrogate, log_prob_grad = discrete_log_prob_gradient(log_probs, *args)
         for name in ("truncated", "correction", "truncated_weight"):
             th.testing.assert_close(getattr(surrogate, name), getattr(reference, name), rtol=1e-12, atol=1e-12)
+        # G: the log-probabilities as independent coordinates (pi(a) in the correction weight is a constant)
+        th.testing.assert_close(log_prob_grad, _autograd(log_prob_objective, log_probs), rtol=1e-10, atol=1e-12)
+        grad = CategoricalLogits(n_actions).logits_gradient(p["logits"], log_prob_grad)
         th.testing.assert_close(grad, _autograd(objective, p["logits"]), rtol=1e-10, atol=1e-12)
-        assert not grad.requires_grad
+        assert not grad.requires_grad and not log_prob_grad.requires_grad
+
+
+def test_categorical_entropy_log_prob_gradient_matches_autograd() -> None:
+    """Reference: autograd of -sum exp(l) l w.r.t. l = log pi (independent coordinates), and of H w.r.t. the logits."""
+    logits = th.randn(32, 5, generator=th.Generator().manual_seed(3), dtype=th.float64) * 2.0
+    distribution = CategoricalLogits(5)
+    log_probs = F.log_softmax(logits, dim=-1)
+    expected = _autograd(lambda log_p: -(log_p.exp() * log_p).sum(dim=-1), log_probs)
+    got = distribution.entropy_log_prob_gradient(logits)
+    th.testing.assert_close(got, expected, rtol=1e-10, atol=1e-12)
+    th.testing.assert_close(distribution.logits_gradient(logits, got), distribution.entropy_gradient(logits))
 
 
 def _policy(discrete: bool, learn_std: bool = True, action_dim: int = 3) -> ACERPolicy:

@@ -36,6 +36,20 @@ def _count_latest(model: ACER, monkeypatch: pytest.MonkeyPatch) -> list[int]:
     return calls
 
 
+def test_trust_region_space_survives_save_and_load(tmp_path: Path) -> None:
+    """A model saved with the projection on probabilities trains with it after loading; a load-time override applies."""
+    model = ACER("MlpPolicy", "CartPole-v1", trust_region_space="probabilities", seed=0, **FAST)
+    model.learn(40)
+    model.save(tmp_path / "model.zip")
+    loaded = ACER.load(tmp_path / "model.zip")
+    assert loaded.trust_region_space == "probabilities"
+    assert loaded._trust_region_step == loaded._project_probabilities
+    overridden = ACER.load(tmp_path / "model.zip", trust_region_space="statistics")
+    assert overridden._trust_region_step == overridden._project_statistics
+    with pytest.raises(ValueError, match="trust_region_space"):
+        ACER.load(tmp_path / "model.zip", trust_region_space="kl")
+
+
 @pytest.mark.parametrize("new_n_steps", [3, 10])
 def test_load_with_n_steps_override_trains_every_segment(
     tmp_path: Path, new_n_steps: int, monkeypatch: pytest.MonkeyPatch

@@ -438,11 +438,14 @@ def test_unsupported_action_spaces(env: gym.Env) -> None:
         (dict(trust_region_delta=0.0), "trust_region_delta"),
         (dict(trust_region_delta=-1.0), "trust_region_delta"),
         (dict(action_noise=NormalActionNoise(np.zeros(1), np.ones(1))), "action_noise"),
+        (dict(trust_region_space="logit"), "trust_region_space"),
+        (dict(trust_region_space="probabilities"), "trust_region_space"),  # on Box actions
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
     value = next(iter(kwargs.values()))
-    env_id = "Pendulum-v1" if name == "action_noise" else "CartPole-v1"
+    on_box = name == "action_noise" or kwargs.get("trust_region_space") == "probabilities"
+    env_id = "Pendulum-v1" if on_box else "CartPole-v1"
     with pytest.raises(ValueError, match=re.escape(name)) as error:
         ACER("MlpPolicy", env_id, **kwargs)
     assert repr(value) in str(error.value) or str(value) in str(error.value)

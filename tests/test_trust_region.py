@@ -13,7 +13,7 @@ from scipy.optimize import minimize
 import sb3_acer.acer as acer_module
 from sb3_acer import ACER
 from sb3_acer.acer import DIAGNOSTICS
-from sb3_acer.trust_region import trust_region_projection
+from sb3_acer.trust_region import probability_trust_region, trust_region_projection
 
 
 def _random_rows(n_rows: int, dim: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -113,6 +113,59 @@ def test_projection_rejects_shape_mismatch(k_shape: tuple[int, ...]) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- in the algorithm
+
+
+def _probability_reference(
+    log_prob_grad: th.Tensor, logits: th.Tensor, average_logits: th.Tensor, delta: float
+) -> tuple[th.Tensor, th.Tensor]:
+    """
+    Independent reference, float64: phi = pi as a leaf; g = grad_pi sum_a G(a) log pi(a), k = grad_pi KL[pi_avg || pi]
+    by autograd; z by SLSQP row by row; the logits step is the vector-Jacobian product of z with softmax, by autograd.
+    """
+    pi = th.softmax(logits.double(), dim=-1).detach().requires_grad_(True)
+    g = th.autograd.grad((log_prob_grad.double() * th.log(pi)).sum(), pi)[0]
+    pi_avg = th.softmax(average_logits.double(), dim=-1)
+    k = th.autograd.grad((pi_avg * (th.log(pi_avg) - th.log(pi))).sum(), pi)[0]
+    z = th.stack([th.as_tensor(_slsqp(g[i].numpy(), k[i].numpy(), delta)) for i in range(g.shape[0])])
+    leaf = logits.double().detach().requires_grad_(True)
+    logits_step = th.autograd.grad((th.softmax(leaf, dim=-1) * z).sum(), leaf)[0]
+    return logits_step, (k * g).sum(dim=-1) > delta
+
+
+@pytest.mark.parametrize("delta", [0.05, 1.0])
+def test_probability_trust_region_matches_autograd_and_solver(delta: float) -> None:
+    gen = th.Generator().manual_seed(7)
+    logits = th.randn(40, 4, generator=gen, dtype=th.float64) * 1.5
+    average_logits = logits + 0.3 * th.randn(40, 4, generator=gen, dtype=th.float64)
+    log_prob_grad = th.randn(40, 4, generator=gen, dtype=th.float64) * th.softmax(logits, dim=-1) * 3.0
+    log_prob_grad[:, 0] += th.randn(40, generator=gen, dtype=th.float64)  # a taken action's truncated term
+    step, active = probability_trust_region(
+        log_prob_grad, th.log_softmax(logits, dim=-1), th.log_softmax(average_logits, dim=-1), delta
+    )
+    expected_step, expected_active = _probability_reference(log_prob_grad, logits, average_logits, delta)
+    assert th.equal(active, expected_active) and 0 < int(active.sum()) < 40  # binds on some rows, not all
+    th.testing.assert_close(step, expected_step, rtol=1e-5, atol=1e-6)
+    # where it does not bind, the step is the logits gradient G - pi sum(G)
+    pi = th.softmax(logits, dim=-1)
+    free = ~active
+    th.testing.assert_close(step[free], (log_prob_grad - pi * log_prob_grad.sum(-1, keepdim=True))[free])
+
+
+def test_probability_trust_region_is_finite_for_near_deterministic_policies() -> None:
+    """log pi down to -1e4 (pi underflows to 0) and a far average: the step stays finite, the region binds."""
+    logits = th.tensor([[0.0, -1e4, -50.0], [0.0, 0.0, 0.0], [30.0, -30.0, 0.0]], dtype=th.float32)
+    average_logits = th.tensor([[-1e4, 0.0, -50.0], [0.0, 1.0, 2.0], [-30.0, 30.0, 0.0]], dtype=th.float32)
+    log_probs = th.log_softmax(logits, dim=-1)
+    # rows 0 and 2 push down actions the average prefers and pi nearly never takes: k . g is of order exp(120) and more
+    log_prob_grad = th.tensor([[1.0, -1e-30, 0.0], [0.5, -0.2, 0.1], [2.0, -1e-26, -3.0]], dtype=th.float32)
+    step, active = probability_trust_region(log_prob_grad, log_probs, th.log_softmax(average_logits, dim=-1), 1.0)
+    assert step.dtype == th.float32 and th.isfinite(step).all()
+    assert active[0] and active[2]
+
+
+def test_probability_trust_region_rejects_shape_mismatch() -> None:
+    with pytest.raises(ValueError, match="one shape"):
+        probability_trust_region(th.zeros(3, 2), th.zeros(3, 2), th.zeros(3, 4), 1.0)
 
 
 @pytest.fixture(scope="module")

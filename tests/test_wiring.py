@@ -234,17 +234,23 @@ def reference_gradients(
         q_detached = q_all[:n_rows].detach()
         v = values_all[:n_rows]
         pi = log_pi.exp().detach()
+        if model.trust_region_space == "probabilities":
+            # the paper's discrete example: phi is the probability vector itself, g, k and z live on it
+            phi = F.softmax(logits, dim=-1).detach().requires_grad_(True)
+            log_pi = th.log(phi)
+            stats = F.softmax(logits, dim=-1)
+        else:
+            stats = logits
         objective = (
             th.clamp(rho, max=c) * log_pi.gather(1, actions[:, None]).squeeze(1) * (q_ret - v)
             + (th.clamp(1.0 - c / rho_all, min=0.0) * pi * log_pi * (q_detached - v[:, None])).sum(-1)
             - model.ent_coef * (log_pi.exp() * log_pi).sum(-1)
         )
-        g = th.autograd.grad(objective.sum(), phi)[0]
+        g = th.autograd.grad(objective.sum(), phi, retain_graph=True)[0]
         log_pi_avg = F.log_softmax(avg_out, dim=-1)
-        kl = (log_pi_avg.exp() * (log_pi_avg - F.log_softmax(phi, dim=-1))).sum(-1)
+        kl = (log_pi_avg.exp() * (log_pi_avg - log_pi)).sum(-1)
         k = th.autograd.grad(kl.sum(), phi)[0]
         critic_loss = 0.5 * ((q_taken - q_ret) ** 2).mean()
-        stats = logits
     else:
         d = model.action_space.shape[0]
         mean = out[:n_rows]
@@ -337,16 +343,17 @@ def _coverage(batches: list[TrajectorySamples]) -> dict[str, int]:
 
 
 CASES = [
-    pytest.param(False, True, id="discrete"),
-    pytest.param(True, True, id="gaussian-learned-std"),
-    pytest.param(True, False, id="gaussian-fixed-std"),
+    pytest.param(False, True, "statistics", id="discrete"),
+    pytest.param(False, True, "probabilities", id="discrete-probabilities"),
+    pytest.param(True, True, "statistics", id="gaussian-learned-std"),
+    pytest.param(True, False, "statistics", id="gaussian-fixed-std"),
 ]
 
 
-@pytest.mark.parametrize("continuous, learn_std", CASES)
+@pytest.mark.parametrize("continuous, learn_std, trust_region_space", CASES)
 @pytest.mark.parametrize("trust_region", [True, False])
 def test_train_gradients_match_the_reference(
-    continuous: bool, learn_std: bool, trust_region: bool, monkeypatch: pytest.MonkeyPatch
+    continuous: bool, learn_std: bool, trust_region_space: str, trust_region: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """
     Every update of a ``train()`` call (the on-policy segment, then replayed ones) has the gradient of the paper's
@@ -354,7 +361,9 @@ def test_train_gradients_match_the_reference(
     terminal observation after truncations, eq. 9 / eq. 16 with Q^ret / Q_opc, the entropy in g, the projection on
     k = grad KL[avg || pi] (eq. 12), and the critic loss (eq. 14 with min(1, rho) for the Box value head).
     """
-    model = make_model(continuous, learn_std, trust_region=trust_region, replay_ratio=0.0)
+    model = make_model(
+        continuous, learn_std, trust_region=trust_region, trust_region_space=trust_region_space, replay_ratio=0.0
+    )
     model.learn(120)
     _perturb(model)
     model.replay_ratio = 3.0
@@ -370,6 +379,9 @@ def test_train_gradients_match_the_reference(
     coverage = _coverage(recorder.batches)
     assert coverage["terminated"] > 0 and coverage["truncated"] > 0, coverage
 
+    # the projection is exercised: it binds on some states of this call, and on none without the trust region
+    active = model.logger.name_to_value["train/trust_region_active"]
+    assert (0.0 < active < 1.0) if trust_region else active == 0.0, active
     for i, batch in enumerate(recorder.batches):
         samples = recorder.samples[2 * i : 2 * i + 2] if continuous else []
         expected = reference_gradients(model, recorder.states[i], batch, samples)
