@@ -232,6 +232,7 @@ def test_sampled_params_build_acer(env_id: str) -> None:
         assert "n_envs" not in params
         assert 0.9 <= params["gamma"] < 1.0 and 0.9 <= params["average_decay"] < 1.0
         assert ("log_std_init" in params["policy_kwargs"]) == (n_actions > 0)
+        assert (params.get("trust_region_space") in ("statistics", "probabilities")) == (n_actions == 0)
         model = ACER("MlpPolicy", make_vec_env(env_id, n_envs=n_envs), **params)
         assert model.replay_buffer.buffer_size >= model.n_steps
         converted = convert_acer_params(trial.params)
@@ -284,6 +285,7 @@ def test_trials_draw_n_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     for n_envs in (2, 4):
         params = {**fixed, "n_envs": n_envs, "learning_rate": 1e-3, "truncation_clip": 10.0, "trust_region_delta": 1.0}
         params.update(one_minus_average_decay=0.01, ent_coef=0.01, q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh")
+        params.update(trust_region_space="probabilities")
         value = manager.objective(optuna.trial.FixedTrial(params))
         assert np.isfinite(value)
     assert created == [2, 4]
@@ -586,6 +588,7 @@ def test_sampler_tunes_lstm_hidden_size_for_lstm_policies() -> None:
     params = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
     params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
     params.update(ent_coef=0.01, q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", lstm_hidden_size=32)
+    params.update(trust_region_space="statistics")
     sampler._trial_context.policy = "MlpLstmPolicy"
     try:
         recurrent = sampler.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {})

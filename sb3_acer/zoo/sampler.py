@@ -50,7 +50,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     Draws the learning rate, trajectory length ``n_steps``, replayed batch size (segments),
     replay ratio, replay capacity, truncation constant ``c``, trust-region radius ``delta``,
     average-network decay ``alpha``, entropy and Q coefficients, discount, network size and
-    activation, (Box actions, ``n_actions > 0``) the initial log-std, and (LSTM policies, in the manager of
+    activation, (Box actions, ``n_actions > 0``) the initial log-std, (Discrete actions)
+    ``trust_region_space``, and (LSTM policies, in the manager of
     :func:`zoo_train`) ``lstm_hidden_size``. ``n_envs`` is drawn by the
     experiment manager that :func:`zoo_train` runs (see :func:`suggest_n_envs`); here it is given.
 
@@ -83,6 +84,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     }
     if n_actions > 0:
         sampled["log_std_init"] = trial.suggest_float("log_std_init", -3.0, 0.5)
+    else:  # Discrete: the trust region on the logits or on the probability vector (what delta means depends on it)
+        sampled["trust_region_space"] = trial.suggest_categorical("trust_region_space", ["statistics", "probabilities"])
     if _is_recurrent(getattr(_trial_context, "policy", None)):
         sampled["lstm_hidden_size"] = trial.suggest_categorical("lstm_hidden_size", [16, 32, 64, 128, 256])
 
