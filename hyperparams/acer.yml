@@ -151,9 +151,12 @@ Hopper-v5:
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
-# untuned starting point
+# untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0).
+# scripts/benchmark.py protocol, 300k steps, seed 0: final eval 1738; PPO with the zoo Walker2d-v4 settings 1559.
 Walker2d-v5:
   <<: *mujoco-defaults
+  normalize: true
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # untuned starting point
 Ant-v5:
@@ -189,12 +192,13 @@ PointMaze_UMaze-v3:
 # Observations and rewards are normalised (VecNormalize): without it the LSTM critic did not learn on
 # CartPoleNoVel-v1 (explained variance about 0 and a random-level return after 20k steps, 1 seed).
 
-# Tuned (lightly: a linearly decayed learning rate against a constant 1e-3, 2 seeds, then 3): 100k steps, 3 seeds,
-# scripts/benchmark.py: final evaluation 500 / 500 / 500 (RecurrentPPO with the zoo's ppo_lstm entry 414.6 +- 120.7);
-# mean training return >= 475 at 67k steps (median; RecurrentPPO 22k). See docs/benchmarks/recurrent.md.
+# Tuned (lightly: a decayed against a constant learning rate, then one setting at a time over 8 variants, 2 seeds):
+# 100k steps, 3 seeds, scripts/benchmark.py: final evaluation 500 / 500 / 500 (RecurrentPPO with the zoo's ppo_lstm
+# entry, same command: 414.6 +- 120.7); mean training return >= 475 at 39k steps (median; RecurrentPPO 22k; 8 envs: 67k).
+# See docs/benchmarks/recurrent.md.
 CartPoleNoVel-v1:
   normalize: true
-  n_envs: 8
+  n_envs: 4
   n_timesteps: !!float 1e5
   policy: 'MlpLstmPolicy'
   learning_rate: lin_1e-3

@@ -87,7 +87,7 @@ DIAGNOSTIC_BINS = 20  # parts of a run over which the train/ diagnostics are ave
 DIAGNOSTIC_COLUMNS = (
     ("trust_region_active", "mean", "states where the trust region binds (mean share)"),
     ("trust_region_active", "nonzero", "train() calls where it binds"),
-    ("trust_region_adjustment", "mean", "mean ||g - z||"),
+    ("trust_region_adjustment", "mean", "mean norm of g - z"),
     ("kl_to_average", "mean", "KL to average (mean)"),
     ("truncated_weight", "final", "min(c, rho) (last tenth)"),
     ("explained_variance", "final", "explained variance (last tenth)"),
