@@ -210,7 +210,7 @@ CartPoleNoVel-v1:
 
 # Tuned (lightly: a linearly decayed learning rate against a constant 7e-4, which ended at -1045 and -565 on two
 # seeds): 100k steps, 3 seeds, scripts/benchmark.py: final evaluation -213.3 +- 76.0 (-172.8 / -319.7 / -147.2);
-# the zoo's published RecurrentPPO run: -218. See docs/benchmarks/recurrent.md.
+# RecurrentPPO with the zoo's ppo_lstm entry, 3 seeds: -211.8 +- 41.0 (level). See docs/benchmarks/recurrent.md.
 PendulumNoVel-v1:
   normalize: true
   n_envs: 2

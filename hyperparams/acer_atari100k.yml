@@ -20,6 +20,9 @@ atari:
   batch_size: 16
   replay_ratio: 8
   replay_start: 1600
+  # the trust region on the probability vector (the paper's parametrisation): on the logits with delta = 1 it never
+  # bound on Breakout in 12k steps; on the probabilities it binds on 4-8% of the states (docs/benchmarks/trust_region.md)
+  trust_region_space: probabilities
   learning_rate: !!float 2.5e-4
   gamma: 0.99
   ent_coef: 0.01
