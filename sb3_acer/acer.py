@@ -260,14 +260,8 @@ class ACER(OffPolicyAlgorithm):
             warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom `replay_buffer_class`")
             # learning-rate schedule, seeding, the replay buffer and the policy, on its device
             super()._setup_model()
-        #: the action-space specific terms of an update (Algorithm 2 or 3) and the trust-region step, chosen once
+        #: the action-space specific terms of an update (Algorithm 2 or 3), chosen once
         self._terms = discrete_terms if isinstance(self.action_space, spaces.Discrete) else continuous_terms
-        self._trust_region_step = {
-            "statistics": self._project_statistics,
-            "probabilities": self._project_probabilities,
-        }[self.trust_region_space]
-        if not self.trust_region:
-            self._trust_region_step = self._unprojected
         # one train() per segment of n_steps steps; derived here, not saved, so that a load-time n_steps override holds
         self.train_freq = TrainFreq(self.n_steps, TrainFrequencyUnit.STEP)  # type: ignore[assignment]
         self._last_behaviour_stats: np.ndarray | None = None
@@ -496,11 +490,20 @@ class ACER(OffPolicyAlgorithm):
         self.policy.update_average(self.average_decay)
         return values
 
-    def _unprojected(
+    def _trust_region_step(
         self, g: th.Tensor, terms: UpdateTerms, phi: th.Tensor, average_stats: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor]:
-        """``trust_region=False``: the step is ``g`` itself; it never binds."""
-        return g, th.zeros(g.shape[0], dtype=th.bool, device=g.device)
+        """
+        The step ``z`` and where the trust region bound, read from ``trust_region`` and ``trust_region_space`` at each
+        update (not fixed at setup: setting them on a built model takes effect at the next update).
+
+        :return: ``z`` ``(T * B, p)`` and whether the projection changed each state's gradient ``(T * B,)``
+        """
+        if not self.trust_region:  # the step is g itself; it never binds
+            return g, th.zeros(g.shape[0], dtype=th.bool, device=g.device)
+        if self.trust_region_space == "probabilities":
+            return self._project_probabilities(g, terms, phi, average_stats)
+        return self._project_statistics(g, terms, phi, average_stats)
 
     def _project_statistics(
         self, g: th.Tensor, terms: UpdateTerms, phi: th.Tensor, average_stats: th.Tensor
@@ -585,7 +588,6 @@ class ACER(OffPolicyAlgorithm):
             *super()._excluded_save_params(),
             "_last_behaviour_stats",
             "_terms",
-            "_trust_region_step",
             "_lstm_states",
             "_episode_starts",
             "_last_lstm_input",

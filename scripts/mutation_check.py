@@ -276,9 +276,16 @@ MUTANTS = [
     Mutant(
         "M51",
         "sb3_acer/acer.py",
-        '            "probabilities": self._project_probabilities,',
-        '            "probabilities": self._project_statistics,',
+        "            return self._project_probabilities(g, terms, phi, average_stats)",
+        "            return self._project_statistics(g, terms, phi, average_stats)",
         "trust_region_space='probabilities' projects on the logits",
+    ),
+    Mutant(
+        "M52",
+        "sb3_acer/acer.py",
+        "        if not self.trust_region:  # the step is g itself; it never binds\n",
+        "        if False:  # the step is g itself; it never binds\n",
+        "trust_region=False still projects",
     ),
     # ---------------------------------------------------------------- policies.py, critics.py, distributions.py
     Mutant(

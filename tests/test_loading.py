@@ -41,11 +41,22 @@ def test_trust_region_space_survives_save_and_load(tmp_path: Path) -> None:
     model = ACER("MlpPolicy", "CartPole-v1", trust_region_space="probabilities", seed=0, **FAST)
     model.learn(40)
     model.save(tmp_path / "model.zip")
-    loaded = ACER.load(tmp_path / "model.zip")
+    loaded = ACER.load(tmp_path / "model.zip", env=make_vec_env("CartPole-v1"))
     assert loaded.trust_region_space == "probabilities"
-    assert loaded._trust_region_step == loaded._project_probabilities
-    overridden = ACER.load(tmp_path / "model.zip", trust_region_space="statistics")
-    assert overridden._trust_region_step == overridden._project_statistics
+    overridden = ACER.load(tmp_path / "model.zip", env=make_vec_env("CartPole-v1"), trust_region_space="statistics")
+    assert overridden.trust_region_space == "statistics"
+    # which projection runs: spies on the two, one update each
+    for model, expected in ((loaded, "probabilities"), (overridden, "statistics")):
+        calls: list[str] = []
+        for name in ("statistics", "probabilities"):
+            method = getattr(model, f"_project_{name}")
+            setattr(
+                model,
+                f"_project_{name}",
+                lambda *args, name=name, method=method, calls=calls: calls.append(name) or method(*args),
+            )
+        model.learn(10)
+        assert calls == [expected] * 2  # one on-policy update per 5 steps, no replay before replay_start
     with pytest.raises(ValueError, match="trust_region_space"):
         ACER.load(tmp_path / "model.zip", trust_region_space="kl")
 

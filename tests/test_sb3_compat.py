@@ -360,9 +360,13 @@ def test_on_policy_and_no_trust_region(env_id: str) -> None:
     assert len(logger.records["train/trust_region_adjustment"]) == 12
     assert all(value == 0.0 for value in logger.records["train/trust_region_adjustment"])
     assert all(value == 0.0 for value in logger.records["train/trust_region_active"])
-    _, logger = run(trust_region=True, trust_region_delta=1e-8)
+    model, logger = run(trust_region=True, trust_region_delta=1e-8)
     assert max(logger.records["train/trust_region_adjustment"]) > 0.0
     assert max(logger.records["train/trust_region_active"]) > 0.0
+    # switched off on the built model: the next updates are not projected
+    model.trust_region = False
+    model.learn(20, reset_num_timesteps=False)
+    assert logger.records["train/trust_region_active"][-4:] == [0.0] * 4
 
 
 # ---------------------------------------------------------------------------------------------- Box actions
