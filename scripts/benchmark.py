@@ -107,14 +107,24 @@ class RunSpec:
     device: str
     acer_yml: str
     env_kwargs: str | None = None  # the zoo's --env-kwargs (and --eval-env-kwargs), e.g. "max_num_frames_per_episode:108000"
+    peer_yml: str | None = None  # a peer's hyperparameter file in place of the installed zoo's (--peer-yml)
 
 
 # ---------------------------------------------------------------------- hyperparameters
 
 
-def yaml_path(algo: str, acer_yml: str) -> Path:
-    """The zoo-format YAML an algorithm reads its hyperparameters from."""
-    return Path(acer_yml) if algo == "acer" else Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
+def yaml_path(algo: str, acer_yml: str, peer_yml: str | None = None) -> Path:
+    """
+    The zoo-format YAML an algorithm reads its hyperparameters from.
+
+    :param algo: the algorithm
+    :param acer_yml: ACER's file (``--acer-yml``)
+    :param peer_yml: a peer's own file (``--peer-yml``); None: the installed zoo's ``hyperparams/{algo}.yml``
+    :return: the file
+    """
+    if algo == "acer":
+        return Path(acer_yml)
+    return Path(peer_yml) if peer_yml is not None else Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
 
 
 def is_atari(env_id: str) -> bool:
@@ -134,9 +144,9 @@ def _entry_key(algo: str, env_id: str, entries: dict[str, Any]) -> str | None:
     return None
 
 
-def raw_hyperparams(algo: str, env_id: str, acer_yml: str) -> dict[str, Any] | None:
+def raw_hyperparams(algo: str, env_id: str, acer_yml: str, peer_yml: str | None = None) -> dict[str, Any] | None:
     """The YAML entry of ``env_id`` (see :func:`_entry_key`) as written, or None if missing."""
-    path = yaml_path(algo, acer_yml)
+    path = yaml_path(algo, acer_yml, peer_yml)
     if not path.exists():
         return None
     entries = yaml.safe_load(path.read_text()) or {}
@@ -175,14 +185,15 @@ def zoo_command(spec: RunSpec, conf_file: str | Path | None = None) -> list[str]
 
 def _conf_file(spec: RunSpec, folder: Path) -> Path | None:
     """
-    The hyperparameter file of a run: None where the zoo finds the entry itself; for a peer's ``-v4`` entry of a
-    ``-v5`` env (which the zoo would not take), a file in ``folder`` with that entry under the ``-v5`` name.
+    The hyperparameter file of a run: None where the zoo finds the entry itself; a peer's ``--peer-yml``; for a peer's
+    ``-v4`` entry of a ``-v5`` env (which the zoo would not take), a file in ``folder`` with that entry under the ``-v5``
+    name.
     """
-    path = yaml_path(spec.algo, spec.acer_yml)
+    path = yaml_path(spec.algo, spec.acer_yml, spec.peer_yml)
     entries = yaml.safe_load(path.read_text()) or {}
     key = _entry_key(spec.algo, spec.env_id, entries)
     if key is None or key in (spec.env_id, "atari"):
-        return None
+        return None if spec.peer_yml is None or spec.algo == "acer" else Path(spec.peer_yml)
     conf_file = folder / f"{spec.algo}.yml"
     conf_file.write_text(yaml.safe_dump({spec.env_id: entries[key]}))
     return conf_file
@@ -307,8 +318,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     th.set_num_threads(1)
     record: dict[str, Any] = {"env": spec.env_id, "algo": spec.algo, "seed": spec.seed, "device": spec.device}
     try:
-        raw = raw_hyperparams(spec.algo, spec.env_id, spec.acer_yml)
-        assert raw is not None, f"no hyperparameters for {spec.env_id} in {yaml_path(spec.algo, spec.acer_yml)}"
+        raw = raw_hyperparams(spec.algo, spec.env_id, spec.acer_yml, spec.peer_yml)
+        assert raw is not None, f"no hyperparameters for {spec.env_id} in {yaml_path(spec.algo, spec.acer_yml, spec.peer_yml)}"
         with tempfile.TemporaryDirectory(prefix="benchmark-") as log_folder:
             manager, model, command = build(spec, Path(log_folder))
             curve, diagnostics = CurveCallback(), DiagnosticsCallback()
@@ -366,15 +377,18 @@ def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
         budget = budget_for(env_id, args)
         for algo in args.algos:
             reason = incompatibility(algo, env_id)
-            if reason is None and raw_hyperparams(algo, env_id, args.acer_yml) is None:
-                reason = f"no {env_id} entry in {yaml_path(algo, args.acer_yml)}"
+            peer_yml = args.peer_yml.get(algo)
+            if reason is None and raw_hyperparams(algo, env_id, args.acer_yml, peer_yml) is None:
+                reason = f"no {env_id} entry in {yaml_path(algo, args.acer_yml, peer_yml)}"
             if reason is not None:
                 print(f"skip {env_id} {algo}: {reason}")
                 continue
             threshold = threshold_for(env_id, overrides)
             env_kwargs = args.env_kwargs if is_atari(env_id) else None
             specs += [
-                RunSpec(env_id, algo, seed, budget, threshold, args.eval_episodes, args.device, args.acer_yml, env_kwargs)
+                RunSpec(
+                    env_id, algo, seed, budget, threshold, args.eval_episodes, args.device, args.acer_yml, env_kwargs, peer_yml
+                )
                 for seed in args.seeds
             ]
     return specs
@@ -664,7 +678,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         choices=["atari100k"],
         default=None,
         help="atari100k: the five Atari 100k games, 100k steps, 30 full-game evaluations of at most 108k frames, "
-        "ACER from hyperparams/acer_atari100k.yml, peers PPO and DQN; writes atari100k.md (scripts/atari100k.py)",
+        "ACER from hyperparams/acer_atari100k.yml, peers PPO (the zoo's atari entry) and DQN "
+        "(hyperparams/dqn_atari100k.yml); writes atari100k.md (scripts/atari100k.py)",
     )
     parser.add_argument("--threshold", action="append", default=[], metavar="ENV=VALUE", help="override a return threshold")
     parser.add_argument("--workers", type=int, default=2, help="parallel runs (processes)")
@@ -672,6 +687,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--device", default="auto", help="torch device of every algorithm, kept uniform (A2C/PPO are usually faster on cpu)"
     )
     parser.add_argument("--acer-yml", default=str(ROOT / "hyperparams" / "acer.yml"))
+    parser.add_argument(
+        "--peer-yml",
+        action="append",
+        default=[],
+        metavar="ALGO=PATH",
+        help="a peer's zoo-format hyperparameter file in place of the installed zoo's (repeatable)",
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
     parser.add_argument(
         "--throughput",
@@ -686,8 +708,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     for path in args.from_jsonl:
         if not path.is_file():
             parser.error(f"--from-jsonl: no such file {str(path)!r}")
+    args.peer_yml = dict(_parse_peer_yml(text, parser) for text in args.peer_yml)
     args.env_kwargs = None
     if args.protocol == "atari100k":
+        args.peer_yml.setdefault("dqn", str(ROOT / "hyperparams" / "dqn_atari100k.yml"))
         args.envs = args.envs or list(_atari100k().ENV_IDS)
         args.algos = args.algos or ["acer", "ppo", "dqn"]
         args.timesteps = args.timesteps or _atari100k().BUDGET
@@ -703,6 +727,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     for text in args.threshold:
         _parse_threshold(text)
     return args
+
+
+def _parse_peer_yml(text: str, parser: argparse.ArgumentParser) -> tuple[str, str]:
+    """``ALGO=PATH`` of ``--peer-yml``, checked: a peer (not ACER, which has ``--acer-yml``) and an existing file."""
+    algo, sep, path = text.partition("=")
+    peers = [name for name in ALGOS if name != "acer"]  # sb3_acer.zoo adds ACER to the zoo's ALGOS
+    if not sep or algo not in peers:
+        parser.error(f"--peer-yml {text!r}: expected ALGO=PATH with ALGO one of {', '.join(peers)}")
+    if not Path(path).is_file():
+        parser.error(f"--peer-yml {text!r}: no such file {path!r}")
+    return algo, path
 
 
 def _atari100k() -> Any:

@@ -146,6 +146,38 @@ def test_peer_v4_entry_for_v5_env(benchmark: ModuleType, tmp_path: Path) -> None
     assert benchmark.zoo_command(acer)[-2:] == ["--conf-file", str(ACER_YML)]
 
 
+def test_peer_yml_replaces_the_zoo_file(benchmark: ModuleType, tmp_path: Path) -> None:
+    """``--peer-yml`` gives a peer its own file: the model is built from that file's entry, and its command says so."""
+    peer_yml = tmp_path / "dqn.yml"
+    peer_yml.write_text("CartPole-v1:\n  policy: 'MlpPolicy'\n  learning_starts: 123\n  train_freq: 3\n  n_timesteps: 1000\n")
+    args = benchmark.parse_args(["--envs", "CartPole-v1", "--algos", "dqn", "--seeds", "0", "--peer-yml", f"dqn={peer_yml}"])
+    (spec,) = benchmark.plan_runs(args)
+    assert spec.peer_yml == str(peer_yml)
+    _, model, command = benchmark.build(spec, tmp_path / "benchmark")
+    assert model.learning_starts == 123 and model.train_freq.frequency == 3  # the zoo's CartPole entry has 1000 and 256
+    assert command[-2:] == ["--conf-file", str(peer_yml)]
+    (zoo_spec,) = benchmark.plan_runs(benchmark.parse_args(["--envs", "CartPole-v1", "--algos", "dqn", "--seeds", "0"]))
+    assert zoo_spec.peer_yml is None and benchmark.raw_hyperparams("dqn", "CartPole-v1", "")["learning_starts"] != 123
+
+
+def test_atari100k_protocol_peers(benchmark: ModuleType) -> None:
+    """The Atari 100k protocol's DQN reads the data-efficient entry (the zoo's never trains in 100k); PPO the zoo's."""
+    args = benchmark.parse_args(["--protocol", "atari100k", "--envs", "PongNoFrameskip-v4", "--seeds", "0"])
+    specs = {spec.algo: spec for spec in benchmark.plan_runs(args)}
+    assert set(specs) == {"acer", "ppo", "dqn"} and specs["ppo"].peer_yml is None
+    dqn = benchmark.raw_hyperparams("dqn", "PongNoFrameskip-v4", "", specs["dqn"].peer_yml)
+    zoo_dqn = benchmark.raw_hyperparams("dqn", "PongNoFrameskip-v4", "")
+    assert zoo_dqn["learning_starts"] >= benchmark._atari100k().BUDGET > dqn["learning_starts"]
+
+
+@pytest.mark.parametrize("value", ["acer=hyperparams/acer.yml", "dqn", "dqn=no/such/file.yml", "nope=hyperparams/acer.yml"])
+def test_peer_yml_bad_value(benchmark: ModuleType, value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bad ``--peer-yml`` stops the script with an error that names it."""
+    with pytest.raises(SystemExit):
+        benchmark.parse_args(["--peer-yml", value])
+    assert f"--peer-yml {value!r}" in capsys.readouterr().err
+
+
 def test_no_eval_in_benchmark() -> None:
     """The benchmark parses no YAML string itself: the zoo does (one route from an entry to a model)."""
     text = SCRIPT.read_text()
