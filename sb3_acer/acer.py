@@ -437,8 +437,9 @@ class ACER(OffPolicyAlgorithm):
         """
         distribution = self.policy.distribution
         n_rows = batch.n_rows
-        # One forward pass over the segment, bootstrap and terminal observations (T * B + B + K rows)
-        stats_all, latent_all = self.policy.batch_statistics(batch)
+        # One forward pass over the segment, bootstrap and terminal observations (T * B + B + K rows), and the
+        # average network's over the segment steps
+        stats_all, latent_all, average_stats = self.policy.batch_statistics_and_average(batch)
         stats = stats_all[:n_rows]
         phi = stats.detach()  # the statistics on which g, k and z live
         terms = self._terms(
@@ -455,7 +456,6 @@ class ACER(OffPolicyAlgorithm):
         entropy = distribution.entropy(phi)
         # g: gradient w.r.t. phi of each state's objective truncated + correction + ent_coef * entropy
         g = terms.surrogate_grad + self.ent_coef * distribution.entropy_gradient(phi)  # (T * B, p)
-        average_stats = self.policy.batch_average_statistics(batch)
         kl = distribution.kl(average_stats, phi)
         z, active = self._trust_region_step(g, terms, phi, average_stats)  # (T * B, p), (T * B,)
 

@@ -20,7 +20,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.preprocessing import get_action_dim, preprocess_obs
 from stable_baselines3.common.torch_layers import (
     BaseFeaturesExtractor,
     CombinedExtractor,
@@ -253,9 +253,7 @@ class ACERPolicy(BasePolicy):
         :param obs: observations, ``N`` rows
         :return: the statistics ``phi`` ``(N, p)`` and the critic latent ``(N, latent_dim_vf)``
         """
-        features = self.extract_features(obs, self.features_extractor)
-        latent_pi, latent_vf = self.mlp_extractor(features)
-        return self.distribution.statistics(self.action_net(latent_pi)), latent_vf
+        return self._statistics(self._preprocess(obs))
 
     def average_statistics(self, obs: PyTorchObs) -> th.Tensor:
         """
@@ -264,9 +262,22 @@ class ACERPolicy(BasePolicy):
         :param obs: observations, ``N`` rows
         :return: ``phi_avg``, ``(N, p)``
         """
+        return self._average_statistics(self._preprocess(obs))
+
+    def _preprocess(self, obs: PyTorchObs) -> PyTorchObs:
+        """What ``extract_features`` does before the features extractor (images: uint8 to float in [0, 1])."""
+        return preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)
+
+    def _statistics(self, preprocessed: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        """:meth:`statistics` of observations already through :meth:`_preprocess`."""
+        latent_pi, latent_vf = self.mlp_extractor(self.features_extractor(preprocessed))
+        return self.distribution.statistics(self.action_net(latent_pi)), latent_vf
+
+    def _average_statistics(self, preprocessed: PyTorchObs) -> th.Tensor:
+        """:meth:`average_statistics` of observations already through :meth:`_preprocess`."""
         average = self.average_policy
         with th.no_grad():
-            features = self.extract_features(obs, average.features_extractor)
+            features = average.features_extractor(preprocessed)
             return self.distribution.statistics(average.action_net(average.policy_net(features)), average.log_std)
 
     def batch_statistics(self, batch: TrajectorySamples) -> tuple[th.Tensor, th.Tensor]:
@@ -286,6 +297,19 @@ class ACERPolicy(BasePolicy):
         :return: ``phi_avg``, ``(T * B, p)``
         """
         return self.average_statistics(batch.segment_observations)
+
+    def batch_statistics_and_average(self, batch: TrajectorySamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """
+        :meth:`batch_statistics` and :meth:`batch_average_statistics` in one call, which preprocesses the observations
+        once for both networks (for images the uint8-to-float conversion of the batch, otherwise done twice).
+
+        :param batch: the batch
+        :return: ``phi`` ``(T * B + B + K, p)``, the critic latent and ``phi_avg`` ``(T * B, p)``
+        """
+        preprocessed = self._preprocess(batch.observations)
+        stats_all, latent_all = self._statistics(preprocessed)
+        segment = batch._replace(observations=preprocessed).segment_observations  # the first T * B rows
+        return stats_all, latent_all, self._average_statistics(segment)
 
     # ------------------------------------------------------------------ acting
 

@@ -284,6 +284,15 @@ class ACERLstmPolicy(ACERPolicy):
             action_out = average.action_net(average.policy_net(outputs.reshape(n_steps * n_seg, -1)))
             return self.distribution.statistics(action_out, average.log_std)
 
+    def batch_statistics_and_average(self, batch: TrajectorySamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """
+        :meth:`batch_statistics` and :meth:`batch_average_statistics` (each network unrolls its own LSTM).
+
+        :param batch: segments with their stored states
+        :return: ``phi`` ``(T * B + B + K, p)``, the critic latent and ``phi_avg`` ``(T * B, p)``
+        """
+        return *self.batch_statistics(batch), self.batch_average_statistics(batch)
+
 
 class ACERCnnLstmPolicy(ACERLstmPolicy):
     """Recurrent ACER policy with SB3's NatureCNN features extractor (images)."""

@@ -409,6 +409,27 @@ MUTANTS = [
         "        return super().train(mode)\n",
         "the average network follows the policy into training mode (dropout in the KL target)",
     ),
+    Mutant(
+        "M53",
+        "sb3_acer/policies.py",
+        "        return stats_all, latent_all, self._average_statistics(segment)",
+        "        return stats_all, latent_all, self._statistics(segment)[0].detach()",
+        "the shared-preprocessing pass takes phi_avg from the online network",
+    ),
+    Mutant(
+        "M54",
+        "sb3_acer/policies.py",
+        "        segment = batch._replace(observations=preprocessed).segment_observations  # the first T * B rows",
+        "        segment = batch._replace(observations=preprocessed[-batch.n_rows :]).segment_observations",
+        "phi_avg of the wrong rows (the last T * B rows: bootstrap and terminal observations among them)",
+    ),
+    Mutant(
+        "M55",
+        "sb3_acer/recurrent.py",
+        "        return *self.batch_statistics(batch), self.batch_average_statistics(batch)",
+        "        return super().batch_statistics_and_average(batch)",
+        "recurrent policies train through the feedforward pass (no LSTM over the segment)",
+    ),
 ]
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from gymnasium import spaces
 from helpers import FRAME_SIDE, as_numpy, assert_replay_buffer_round_trip, assert_same, counting_vec_env, frame_name
 from stable_baselines3.common.vec_env import (
@@ -29,7 +30,7 @@ from stable_baselines3.common.vec_env import (
     VecTransposeImage,
 )
 
-from sb3_acer import ACER
+from sb3_acer import ACER, policies
 from sb3_acer.buffers import DictTrajectoryReplayBuffer, TrajectoryReplayBuffer, TrajectorySamples
 from sb3_acer.frame_stack import FrameStackTrajectoryReplayBuffer, frame_stack_layout
 
@@ -440,3 +441,33 @@ def test_save_load_replay_buffer_round_trip(tmp_path: Path, layout: str) -> None
     assert loaded is other.replay_buffer and loaded.n_added == buffer.n_added + 4
     check_stored(loaded, venv)
     assert pickle.loads(pickle.dumps(loaded)).n_added == loaded.n_added
+
+
+@pytest.mark.parametrize("layout", ["first", "dict"])
+def test_one_preprocessing_for_both_networks(layout: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    ``batch_statistics_and_average`` (what ``train()`` calls) gives what the online and the average networks give
+    on the batch each on their own, and converts the images to float once, not once per network.
+    """
+    policy, policy_kwargs = ("MultiInputPolicy", MULTI) if layout == "dict" else ("CnnPolicy", CNN)
+    model = ACER(policy, stacked_env(layout), n_steps=4, buffer_size=60, batch_size=3, policy_kwargs=policy_kwargs, seed=0)
+    model.learn(40)
+    th.nn.init.normal_(model.policy.action_net.weight)  # the average network now differs from the online one
+    batch = model.replay_buffer.sample(3, n_steps=4)
+    with th.no_grad():
+        stats_all, latent_all = model.policy.batch_statistics(batch)
+        average_stats = model.policy.batch_average_statistics(batch)
+    assert not th.allclose(stats_all[: batch.n_rows], average_stats)
+    calls = []
+    original = policies.preprocess_obs
+
+    def counting(obs, *args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(obs)
+        return original(obs, *args, **kwargs)
+
+    monkeypatch.setattr(policies, "preprocess_obs", counting)
+    with th.no_grad():
+        got = model.policy.batch_statistics_and_average(batch)
+    for value, expected in zip(got, (stats_all, latent_all, average_stats), strict=True):
+        th.testing.assert_close(value, expected, rtol=0, atol=0)
+    assert len(calls) == 1 and calls[0] is batch.observations
