@@ -56,12 +56,12 @@ import yaml
 from gymnasium import spaces
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import ALGOS
-from stable_baselines3 import A2C
+from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.env_util import make_atari_env, make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import unwrap_vec_normalize
+from stable_baselines3.common.vec_env import VecFrameStack, unwrap_vec_normalize
 from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -576,12 +576,22 @@ def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Pa
 
 
 def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str = "CartPole-v1") -> dict[str, Any]:
-    """Wall time, env steps/s and updates of one fresh model's ``learn()`` (construction not timed)."""
-    env = make_vec_env(env_id, n_envs=8, seed=seed)
-    if algo == "acer":
-        model: BaseAlgorithm = ACER("MlpPolicy", env, n_steps=20, replay_ratio=4.0, replay_start=0, seed=seed, device=device)
+    """
+    Wall time, env steps/s and updates of one fresh model's ``learn()`` (construction not timed). An ALE game runs
+    with SB3's ``AtariWrapper``, 4 stacked frames and ``CnnPolicy``; PPO (Atari only) with the zoo's Atari rollout
+    and epochs (``n_steps=128``, 4 epochs of batch 256).
+    """
+    if is_atari(env_id):
+        env = VecFrameStack(make_atari_env(env_id, n_envs=8, seed=seed), n_stack=4)
+        policy = "CnnPolicy"
     else:
-        model = A2C("MlpPolicy", env, n_steps=20, seed=seed, device=device)
+        env, policy = make_vec_env(env_id, n_envs=8, seed=seed), "MlpPolicy"
+    if algo == "acer":
+        model: BaseAlgorithm = ACER(policy, env, n_steps=20, replay_ratio=4.0, replay_start=0, seed=seed, device=device)
+    elif algo == "ppo":
+        model = PPO(policy, env, n_steps=128, n_epochs=4, batch_size=256, seed=seed, device=device)
+    else:
+        model = A2C(policy, env, n_steps=20, seed=seed, device=device)
     start = time.perf_counter()
     model.learn(timesteps)
     wall = time.perf_counter() - start
@@ -596,18 +606,20 @@ def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str 
 def throughput(args: argparse.Namespace) -> dict[str, Any]:
     """
     Training env steps/s of ACER (``replay_ratio=4``, ``replay_start=0``) and A2C on the first of ``--envs``
-    (CartPole-v1; Pendulum-v1 for the continuous update), 8 envs, ``n_steps=20``, one torch thread, in alternating
-    pairs (``--repeats``); medians over the repeats.
+    (CartPole-v1; Pendulum-v1 for the continuous update; an ALE game for the CNN update, with PPO too), 8 envs,
+    ``n_steps=20``, one torch thread, in alternating rounds (``--repeats``); medians over the repeats.
     """
     th.set_num_threads(1)
     timesteps = int(args.timesteps or 50_000)
     env_id = args.envs[0] if args.envs else "CartPole-v1"
-    runs: dict[str, list[dict[str, Any]]] = {"a2c": [], "acer": []}
+    runs: dict[str, list[dict[str, Any]]] = {"a2c": [], "acer": [], **({"ppo": []} if is_atari(env_id) else {})}
     for repeat in range(args.repeats):
         for algo in runs:
             runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device, env_id))
             print(f"throughput {algo:<4} repeat {repeat}: {runs[algo][-1]['steps_per_s']:.0f} steps/s")
     median = {algo: float(np.median([r["steps_per_s"] for r in group])) for algo, group in runs.items()}
+    peers = {f"{algo}_steps_per_s": median[algo] for algo in runs if algo not in ("a2c", "acer")}
+    ratios = {f"ratio_acer_over_{algo}": median["acer"] / median[algo] for algo in runs if algo not in ("a2c", "acer")}
     return {
         "env": env_id,
         "n_envs": 8,
@@ -621,6 +633,8 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
         "a2c_steps_per_s": median["a2c"],
         "acer_steps_per_s": median["acer"],
         "ratio_acer_over_a2c": median["acer"] / median["a2c"],
+        **peers,
+        **ratios,
     }
 
 
@@ -760,6 +774,11 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"training env steps/s (median of {args.repeats}): ACER {result['acer_steps_per_s']:.0f}, "
             f"A2C {result['a2c_steps_per_s']:.0f}, ratio ACER/A2C {result['ratio_acer_over_a2c']:.2f}"
+            + (
+                f"; PPO {result['ppo_steps_per_s']:.0f}, ACER/PPO {result['ratio_acer_over_ppo']:.2f}"
+                if "ppo_steps_per_s" in result
+                else ""
+            )
         )
         return
     if args.from_jsonl:

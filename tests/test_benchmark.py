@@ -278,3 +278,13 @@ def test_benchmark_throughput_smoke(tmp_path: Path) -> None:
     result = json.loads((tmp_path / "throughput.json").read_text())
     assert result["acer_steps_per_s"] > 0 and result["a2c_steps_per_s"] > 0
     assert result["ratio_acer_over_a2c"] > 0
+
+
+def test_throughput_on_atari_has_the_cnn_peers(benchmark: ModuleType, tmp_path: Path) -> None:
+    """``--throughput`` on an ALE game times ACER, A2C and PPO, each with ``CnnPolicy`` on 8 envs of 4 stacked frames."""
+    args = benchmark.parse_args(["--throughput", "--envs", "PongNoFrameskip-v4", "--timesteps", "200", "--repeats", "1"])
+    args.device = "cpu"
+    result = benchmark.throughput(args)
+    assert set(result["runs"]) == {"acer", "a2c", "ppo"} and result["env"] == "PongNoFrameskip-v4"
+    assert result["ratio_acer_over_ppo"] == pytest.approx(result["acer_steps_per_s"] / result["ppo_steps_per_s"])
+    assert all(run[0]["n_updates"] > 0 for run in result["runs"].values())
