@@ -524,7 +524,8 @@ def report(records: list[dict[str, Any]], args: argparse.Namespace) -> str:
     tables = []
     for env_id in args.envs:
         runs = [r for r in ok if r["env"] == env_id]
-        tables += [env_table(env_id, runs, args.algos), diagnostics_table(env_id, runs)]
+        if runs:  # (--protocol atari100k --from-jsonl: the games that were run)
+            tables += [env_table(env_id, runs, args.algos), diagnostics_table(env_id, runs)]
     failed = [
         f"- FAILED {r['env']} {r['algo']} seed {r['seed']}: {r['error'].splitlines()[0]}" for r in records if "error" in r
     ]

@@ -232,6 +232,13 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
     )
     assert twice.returncode != 0 and "appears more than once" in twice.stderr
 
+    # the Atari 100k scores from the runs of one game of the five (the records relabelled as Breakout runs)
+    atari = tmp_path / "atari.jsonl"
+    atari.write_text("".join(json.dumps({**r, "env": "BreakoutNoFrameskip-v4"}) + "\n" for r in records))
+    _run("--protocol", "atari100k", "--from-jsonl", str(atari), "--out", str(tmp_path / "atari"))
+    assert "### BreakoutNoFrameskip-v4" in (tmp_path / "atari" / "table.md").read_text()
+    assert "Breakout" in (tmp_path / "atari" / "atari100k.md").read_text()
+
 
 def test_diagnostics_callback_records_every_train_call(benchmark: ModuleType, monkeypatch: pytest.MonkeyPatch) -> None:
     """
