@@ -6,7 +6,8 @@
 #       --env-kwargs max_num_frames_per_episode:108000
 #
 # Updates per env step: (1 + 8) / (4 * 20) = 0.11, each on 16 segments of 20 steps; replay memory: 100k steps of
-# 7.1 KB, 0.7 GB. Untuned starting point: not yet measured on the protocol.
+# 7.1 KB, 0.7 GB. Untuned. Measured so far on one game of the protocol, one seed (docs/benchmarks/atari100k.md):
+# Breakout seed 0, 30 full games: 20.6 +- 6.1 (human-normalised 0.657; PPO with the zoo's atari entry: 2.1).
 
 atari:
   env_wrapper:
