@@ -192,17 +192,17 @@ PointMaze_UMaze-v3:
 # Observations and rewards are normalised (VecNormalize): without it the LSTM critic did not learn on
 # CartPoleNoVel-v1 (explained variance about 0 and a random-level return after 20k steps, 1 seed).
 
-# Tuned (lightly: a decayed against a constant learning rate, then one setting at a time over 8 variants, 2 seeds):
-# 100k steps, 3 seeds, scripts/benchmark.py: final evaluation 500 / 500 / 500 (RecurrentPPO with the zoo's ppo_lstm
-# entry, same command: 414.6 +- 120.7); mean training return >= 475 at 39k steps (median; RecurrentPPO 22k; 8 envs: 67k).
-# See docs/benchmarks/recurrent.md.
+# Tuned (lightly: a decayed against a constant learning rate, one setting at a time over 8 variants at 60k steps, then
+# 9 more at 100k, 2 seeds each): 100k steps, 3 seeds, scripts/benchmark.py: final evaluation 500 / 500 / 500
+# (RecurrentPPO with the zoo's ppo_lstm entry: 414.6 +- 120.7); mean training return >= 475 at 25.8k steps (median;
+# 18.7k / 25.8k / 41.5k; RecurrentPPO 21.9k; n_steps 5: 39.4k). See docs/benchmarks/recurrent.md.
 CartPoleNoVel-v1:
   normalize: true
   n_envs: 4
   n_timesteps: !!float 1e5
   policy: 'MlpLstmPolicy'
   learning_rate: lin_1e-3
-  n_steps: 5
+  n_steps: 10
   buffer_size: 10000
   replay_ratio: 8
   replay_start: 500
