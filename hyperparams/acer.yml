@@ -209,15 +209,16 @@ CartPoleNoVel-v1:
   policy_kwargs: "dict(lstm_hidden_size=64, net_arch=[64])"
 
 # Tuned (lightly: a linearly decayed learning rate against a constant 7e-4, which ended at -1045 and -565 on two
-# seeds): 100k steps, 3 seeds, scripts/benchmark.py: final evaluation -213.3 +- 76.0 (-172.8 / -319.7 / -147.2);
-# RecurrentPPO with the zoo's ppo_lstm entry, 3 seeds: -211.8 +- 41.0 (level). See docs/benchmarks/recurrent.md.
+# seeds; then n_steps 10 against 5): 100k steps, 3 seeds, scripts/benchmark.py: final evaluation -172.8 +- 19.7
+# (-167.4 / -199.2 / -151.7; n_steps 5: -213.3 +- 76.0); RecurrentPPO with the zoo's ppo_lstm entry, 3 seeds:
+# -211.8 +- 41.0. See docs/benchmarks/recurrent.md.
 PendulumNoVel-v1:
   normalize: true
   n_envs: 2
   n_timesteps: !!float 1e5
   policy: 'MlpLstmPolicy'
   learning_rate: lin_7e-4
-  n_steps: 5
+  n_steps: 10
   buffer_size: 20000
   batch_size: 16
   replay_ratio: 8
