@@ -145,7 +145,7 @@ HalfCheetah-v5: &mujoco-defaults
 
 # untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
 # normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
-# final eval 2581 (seed 0) and 1765 (seed 1); PPO with the zoo Hopper-v4 settings 1015 and 1004, SAC 3231 (seed 0).
+# final eval 2581 (seed 0), 1765 (seed 1) and 1613 (seed 2); PPO with the zoo Hopper-v4 settings 1015, 1004 and 538, SAC 3231 (seed 0).
 Hopper-v5:
   <<: *mujoco-defaults
   normalize: true
