@@ -193,7 +193,7 @@ def _conf_file(spec: RunSpec, folder: Path) -> Path | None:
     entries = yaml.safe_load(path.read_text()) or {}
     key = _entry_key(spec.algo, spec.env_id, entries)
     if key is None or key in (spec.env_id, "atari"):
-        return None if spec.peer_yml is None or spec.algo == "acer" else Path(spec.peer_yml)
+        return None if spec.peer_yml is None else Path(spec.peer_yml)  # (None for ACER: it has --acer-yml)
     conf_file = folder / f"{spec.algo}.yml"
     conf_file.write_text(yaml.safe_dump({spec.env_id: entries[key]}))
     return conf_file
@@ -601,6 +601,7 @@ def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str 
         "steps_per_s": model.num_timesteps / wall,
         "n_updates": model._n_updates,
         "device": str(model.device),
+        "policy": type(model.policy).__name__,
     }
 
 
@@ -619,8 +620,7 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
             runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device, env_id))
             print(f"throughput {algo:<4} repeat {repeat}: {runs[algo][-1]['steps_per_s']:.0f} steps/s")
     median = {algo: float(np.median([r["steps_per_s"] for r in group])) for algo, group in runs.items()}
-    peers = {f"{algo}_steps_per_s": median[algo] for algo in runs if algo not in ("a2c", "acer")}
-    ratios = {f"ratio_acer_over_{algo}": median["acer"] / median[algo] for algo in runs if algo not in ("a2c", "acer")}
+    peers = [algo for algo in runs if algo != "acer"]
     return {
         "env": env_id,
         "n_envs": 8,
@@ -631,11 +631,9 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
         "device": runs["acer"][0]["device"],
         "torch_threads": th.get_num_threads(),
         "runs": runs,
-        "a2c_steps_per_s": median["a2c"],
         "acer_steps_per_s": median["acer"],
-        "ratio_acer_over_a2c": median["acer"] / median["a2c"],
-        **peers,
-        **ratios,
+        **{f"{algo}_steps_per_s": median[algo] for algo in peers},
+        **{f"ratio_acer_over_{algo}": median["acer"] / median[algo] for algo in peers},
     }
 
 

@@ -295,3 +295,8 @@ def test_throughput_on_atari_has_the_cnn_peers(benchmark: ModuleType, tmp_path: 
     assert set(result["runs"]) == {"acer", "a2c", "ppo"} and result["env"] == "PongNoFrameskip-v4"
     assert result["ratio_acer_over_ppo"] == pytest.approx(result["acer_steps_per_s"] / result["ppo_steps_per_s"])
     assert all(run[0]["n_updates"] > 0 for run in result["runs"].values())
+    assert {algo: run[0]["policy"] for algo, run in result["runs"].items()} == {
+        "acer": "ACERCnnPolicy",
+        "a2c": "ActorCriticCnnPolicy",
+        "ppo": "ActorCriticCnnPolicy",
+    }
