@@ -152,16 +152,19 @@ Hopper-v5:
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0).
-# scripts/benchmark.py protocol, 300k steps, seed 0: final eval 1738; PPO with the zoo Walker2d-v4 settings, 3 seeds:
-# 1120 +- 342.
+# scripts/benchmark.py protocol, 300k steps: final eval 1738 (seed 0), 2743 (seed 1) and 3292 (seed 2), 2591 +- 644;
+# PPO with the zoo Walker2d-v4 settings, 3 seeds: 1120 +- 342.
 Walker2d-v5:
   <<: *mujoco-defaults
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
-# untuned starting point
+# untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0; Ant's
+# observation carries unscaled contact forces).
 Ant-v5:
   <<: *mujoco-defaults
+  normalize: true
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # untuned starting point
 Humanoid-v5:

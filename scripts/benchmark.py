@@ -451,11 +451,12 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
     budget = max(r["budget"] for r in runs)
     threshold = runs[0]["threshold"]
     acer = by_algo.get("acer")
+    threshold_text = "no threshold" if threshold is None else f"threshold {threshold}"
     lines = [
-        f"### {env_id} ({budget:,} steps, threshold {threshold}, device {runs[0]['device']})",
+        f"### {env_id} ({budget:,} steps, {threshold_text}, device {runs[0]['device']})",
         "",
         f"| algo | seeds | final eval (mean ± std over seeds) | last {WINDOW} training episodes (mean over seeds) "
-        f"| steps to {threshold} (median, seeds reached) "
+        f"| steps to {'threshold' if threshold is None else threshold} (median, seeds reached) "
         "| wall s (median) | steps/s (median) | peak MB (median) | ACER/algo steps to threshold | ACER/algo steps/s |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -466,13 +467,15 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
         reached = sum(r["steps_to_threshold"] is not None for r in group)
         speed = float(np.median([r["steps_per_s"] for r in group]))
         steps_text = f"{median_steps:,.0f}" if np.isfinite(median_steps) else "not reached"
+        steps_cell = "-" if threshold is None else f"{steps_text} ({reached}/{len(group)})"  # no threshold: no steps to it
         ratio_steps = ratio_speed = "-"
         if acer is not None and algo != "acer":
-            ratio_steps = _ratio(_median_steps(acer), median_steps, budget)
+            if threshold is not None:
+                ratio_steps = _ratio(_median_steps(acer), median_steps, budget)
             ratio_speed = f"{np.median([r['steps_per_s'] for r in acer]) / speed:.2f}"
         lines.append(
             f"| {algo} | {len(group)} | {np.mean(evals):.1f} ± {np.std(evals):.1f} | {last_window:.1f} "
-            f"| {steps_text} ({reached}/{len(group)}) "
+            f"| {steps_cell} "
             f"| {np.median([r['wall_s'] for r in group]):.1f} | {speed:.0f} "
             f"| {np.median([r['peak_mem_mb'] for r in group]):.0f} | {ratio_steps} | {ratio_speed} |"
         )

@@ -300,3 +300,28 @@ def test_throughput_on_atari_has_the_cnn_peers(benchmark: ModuleType, tmp_path: 
         "a2c": "ActorCriticCnnPolicy",
         "ppo": "ActorCriticCnnPolicy",
     }
+
+
+def _table_record(algo: str, seed: int, eval_mean: float, threshold: float | None, reached: int | None) -> dict[str, Any]:
+    """A run record with the fields ``env_table`` reads."""
+    return {
+        "env": "Walker2d-v5", "algo": algo, "seed": seed, "budget": 1000, "threshold": threshold, "device": "cpu",
+        "eval_mean": eval_mean, "curve_returns": [eval_mean], "steps_to_threshold": reached, "wall_s": 10.0,
+        "steps_per_s": 100.0, "peak_mem_mb": 400.0,
+    }  # fmt: skip
+
+
+def test_env_table_without_threshold(benchmark: ModuleType) -> None:
+    """An env with no return threshold has no steps-to-threshold figures (and no "None" in the table)."""
+    runs = [_table_record("acer", 0, 3.0, None, None), _table_record("acer", 1, 1.0, None, None)]
+    runs.append(_table_record("ppo", 0, 1.0, None, None))
+    table = benchmark.env_table("Walker2d-v5", runs, ["acer", "ppo"])
+    assert "None" not in table and "### Walker2d-v5 (1,000 steps, no threshold, device cpu)" in table
+    # mean ± population std over seeds (2.0 ± 1.0), steps to threshold "-", ratio of steps "-", of steps/s 1.00
+    assert "| acer | 2 | 2.0 ± 1.0 | 2.0 | - | 10.0 | 100 | 400 | - | - |" in table
+    assert "| ppo | 1 | 1.0 ± 0.0 | 1.0 | - | 10.0 | 100 | 400 | - | 1.00 |" in table
+    # with a threshold: the median over seeds and the seeds that reached it (one seed never did: infinite median)
+    reached = [_table_record("acer", 0, 3.0, 5.0, 200), _table_record("acer", 1, 1.0, 5.0, 400)]
+    assert "| 300 (2/2) |" in benchmark.env_table("Walker2d-v5", reached, ["acer"])
+    reached[1]["steps_to_threshold"] = None
+    assert "| not reached (1/2) |" in benchmark.env_table("Walker2d-v5", reached, ["acer"])
