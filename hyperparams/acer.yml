@@ -125,9 +125,11 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# untuned starting point (the MuJoCo entries share these settings). scripts/benchmark.py protocol, 300k steps:
-# final eval 4571 (seed 0) and 1617 (seed 1); PPO with the zoo HalfCheetah-v4 settings 4644 and 4156, SAC 8054
-# (seed 0). Earlier at 50k: normalize: true with log_std_init=-1.0 gave 1022 (seed 0) and 193 (seed 1), no robust gain.
+# untuned starting point (the MuJoCo entries share these settings, HalfCheetah's fixed std excepted).
+# scripts/benchmark.py protocol, 300k steps, with a fixed std of 0.3 (learn_std=False, log_std_init=-1.2): final eval
+# 4442 (seed 0), 3066 (seed 1) and 3397 (seed 2), 3635 +- 586; with the learned std from -0.5: 1711, 5305 and 1562,
+# 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). Earlier at
+# 50k: normalize: true with log_std_init=-1.0 gave 1022 and 193, no robust gain.
 HalfCheetah-v5: &mujoco-defaults
   n_envs: 2
   n_timesteps: !!float 1e6
@@ -141,7 +143,7 @@ HalfCheetah-v5: &mujoco-defaults
   ent_coef: 0.001
   learning_rate: !!float 3e-4
   truncation_clip: 5.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
 
 # untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
 # normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
@@ -160,7 +162,8 @@ Walker2d-v5:
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0; Ant's
-# observation carries unscaled contact forces).
+# observation carries unscaled contact forces). Does not learn yet: at 300k steps (seed 0) the training return
+# peaked at 967 (58k steps) and collapsed below 150; a fixed std of 0.3 ended at 377 (PPO with the zoo settings 157).
 Ant-v5:
   <<: *mujoco-defaults
   normalize: true
@@ -170,6 +173,7 @@ Ant-v5:
 Humanoid-v5:
   <<: *mujoco-defaults
   n_timesteps: !!float 2e6
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
 # untuned starting point; measured once (1 seed, 30k steps, not 5e5): success rate 0.82 over 50
 # deterministic evaluation episodes (info['success'] at the last step; random policy 0.08)
