@@ -1,136 +1,7 @@
-# Variant of hyperparams/acer.yml: HalfCheetah-v5 and Ant-v5 with a fixed std of 0.3 (learn_std=False,
-# log_std_init=-1.2); every other setting as in hyperparams/acer.yml.
-# ACER hyperparameters in RL Baselines3 Zoo format (read by scripts/train.py and scripts/benchmark.py).
-#
-# The comment above each entry says how it was chosen: entries marked as tuned were picked by a
-# measured comparison, and their comment gives the score, the seeds and the budget; the others
-# are untuned starting points, with whatever was measured for them. Scores against SB3 peers and
-# how the entries were chosen: docs/benchmarks/README.md; every argument: docs/modules/acer.md.
-#
-# Keys not given take the ACER defaults: learning_rate 7e-4, n_steps 20, buffer_size 20000
-# (transitions over all envs), batch_size 16 (segments of n_steps steps), replay_ratio 4,
-# replay_start 1000 (env steps), gamma 0.99, ent_coef 0.01, q_coef 0.5, max_grad_norm 10,
-# truncation_clip (c) 10, trust_region True, trust_region_delta 1, average_decay (alpha) 0.99,
-# n_sdn_samples 5.
-#
-# Updates per env step = (1 + replay_ratio) / (n_envs * n_steps): in quick trials on CartPole and
-# Pendulum this ratio, and a replay buffer much smaller than the run, decided most of the result.
-
-# ---------------------------------------------------------------- discrete actions
-
-# Tuned (3 seeds, 60k-100k steps, sweep of learning_rate / replay_ratio / buffer_size / batch_size / ent_coef):
-# mean training return (last 10 episodes) >= 475 at 17.5k / 23.0k / 32.1k steps, final evaluation 500 / 500 / 500
-# at 100k steps. See docs/benchmarks/README.md for the run against PPO and A2C (same command).
-CartPole-v1:
-  n_envs: 8
-  n_timesteps: !!float 1e5
-  policy: 'MlpPolicy'
-  learning_rate: !!float 1e-3
-  n_steps: 5
-  buffer_size: 10000
-  replay_ratio: 8
-  replay_start: 500
-
-# untuned starting point
-Acrobot-v1:
-  n_envs: 8
-  n_timesteps: !!float 2e5
-  policy: 'MlpPolicy'
-  n_steps: 5
-  buffer_size: 20000
-  replay_ratio: 4
-  replay_start: 1000
-
-# untuned starting point
-LunarLander-v3:
-  n_envs: 8
-  n_timesteps: !!float 5e5
-  policy: 'MlpPolicy'
-  n_steps: 5
-  buffer_size: 50000
-  replay_ratio: 4
-  replay_start: 1000
-  gamma: 0.99
-  ent_coef: 0.01
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
-
-# untuned starting point (sparse reward: exploration is the problem, observations normalised)
-MountainCar-v0:
-  normalize: true
-  n_envs: 16
-  n_timesteps: !!float 1e6
-  policy: 'MlpPolicy'
-  n_steps: 5
-  buffer_size: 50000
-  replay_ratio: 4
-  replay_start: 1000
-  ent_coef: 0.01
-
-# untuned starting point
-# The paper's Atari settings (k = 20 steps, replay ratio 4, c = 10, delta = 1, alpha = 0.99,
-# entropy 0.01, RMSProp, linearly decayed learning rate 7e-4, 16 actors) with the replay scaled
-# to memory: the paper keeps 50000 frames per actor (800k in all). With VecFrameStack the replay
-# stores each 84x84 frame once (FrameStackTrajectoryReplayBuffer): about 7.1 KB per transition
-# (frame 7056 B + mu 24 B + action, reward, flags), so 1M transitions take about 7.1 GB and
-# 1.5M (about 10.7 GB) is what a 16 GB machine can afford with room left for torch and 16 envs.
-atari:
-  env_wrapper:
-    - stable_baselines3.common.atari_wrappers.AtariWrapper
-  frame_stack: 4
-  policy: 'CnnPolicy'
-  n_envs: 16
-  n_timesteps: !!float 1e7
-  n_steps: 20
-  buffer_size: 1000000
-  batch_size: 16
-  replay_ratio: 4
-  replay_start: 20000
-  learning_rate: lin_7e-4
-  gamma: 0.99
-  ent_coef: 0.01
-  q_coef: 0.5
-  max_grad_norm: 10.0
-  truncation_clip: 10.0
-  trust_region: true
-  trust_region_delta: 1.0
-  average_decay: 0.99
-  policy_kwargs: "dict(optimizer_class=RMSpropTFLike, optimizer_kwargs=dict(alpha=0.99, eps=1e-5))"
-
-# ---------------------------------------------------------------- continuous actions (Box)
-
-# Tuned (lightly: quick trials found 2 envs, n_steps 5, replay 8, batch 16, gamma 0.95 far better than the
-# paper-style defaults, which stayed near -1100; only a fixed std of 0.3 was also
-# tried, 1 seed, eval -89): 50k steps, 3 seeds, scripts/benchmark.py: final evaluation -137.3 +- 33.1
-# (PPO -150.9 +- 32.2, A2C -1101.2 +- 87.1, zoo-tuned, same command); mean of the last 10 training
-# returns >= -250 at 12.8k steps (median; PPO 40.8k). learn_std True, log_std_init 0, net [64, 64].
-Pendulum-v1:
-  n_envs: 2
-  n_timesteps: !!float 5e4
-  policy: 'MlpPolicy'
-  n_steps: 5
-  buffer_size: 20000
-  batch_size: 16
-  replay_ratio: 8
-  gamma: 0.95
-
-# untuned starting point
-LunarLanderContinuous-v3:
-  n_envs: 2
-  n_timesteps: !!float 5e5
-  policy: 'MlpPolicy'
-  n_steps: 5
-  buffer_size: 50000
-  batch_size: 16
-  replay_ratio: 8
-  replay_start: 1000
-  gamma: 0.99
-  ent_coef: 0.001
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
-
-# untuned starting point (the MuJoCo entries share these settings). scripts/benchmark.py protocol, 300k steps:
-# final eval 4571 (seed 0) and 1617 (seed 1); PPO with the zoo HalfCheetah-v4 settings 4644 and 4156, SAC 8054
-# (seed 0). Earlier at 50k: normalize: true with log_std_init=-1.0 gave 1022 (seed 0) and 193 (seed 1), no robust gain.
-HalfCheetah-v5: &mujoco-defaults
+# The fixed-std variant of the MuJoCo entries of hyperparams/acer.yml: a Gaussian with a fixed std of 0.3
+# (learn_std=False, log_std_init=-1.2), every other setting as the entry had it. HalfCheetah-v5's entry in
+# hyperparams/acer.yml is now this one; Ant-v5's keeps the learned std.
+HalfCheetah-v5:
   n_envs: 2
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
@@ -145,88 +16,18 @@ HalfCheetah-v5: &mujoco-defaults
   truncation_clip: 5.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
 
-# untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
-# normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
-# final eval 2581 (seed 0), 1765 (seed 1) and 1613 (seed 2); PPO with the zoo Hopper-v4 settings 1015, 1004 and 538, SAC 3231 (seed 0).
-Hopper-v5:
-  <<: *mujoco-defaults
-  normalize: true
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
-
-# untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0).
-# scripts/benchmark.py protocol, 300k steps: final eval 1738 (seed 0), 2743 (seed 1) and 3292 (seed 2), 2591 +- 644;
-# PPO with the zoo Walker2d-v4 settings, 3 seeds: 1120 +- 342.
-Walker2d-v5:
-  <<: *mujoco-defaults
-  normalize: true
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
-
-# untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0; Ant's
-# observation carries unscaled contact forces).
 Ant-v5:
-  <<: *mujoco-defaults
-  normalize: true
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
-
-# untuned starting point
-Humanoid-v5:
-  <<: *mujoco-defaults
-  n_timesteps: !!float 2e6
-
-# untuned starting point; measured once (1 seed, 30k steps, not 5e5): success rate 0.82 over 50
-# deterministic evaluation episodes (info['success'] at the last step; random policy 0.08)
-# gymnasium-robotics maze, Dict observations (observation, achieved_goal, desired_goal).
-# scripts/train.py imports gymnasium_robotics when this env is asked for (as --gym-packages
-# gymnasium_robotics would). The reward is sparse (1 at the goal) and, with the default
-# continuing_task=True, the episode goes on after reaching it; "success" is logged by Monitor.
-PointMaze_UMaze-v3:
-  n_envs: 4
-  n_timesteps: !!float 5e5
-  policy: 'MultiInputPolicy'
+  n_envs: 2
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
   n_steps: 5
-  buffer_size: 50000
+  buffer_size: 100000
   batch_size: 16
   replay_ratio: 8
-  replay_start: 1000
+  replay_start: 10000
   gamma: 0.99
   ent_coef: 0.001
-  monitor_kwargs: "dict(info_keywords=('success',))"
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
-
-# ---------------------------------------------------------------- recurrent (LSTM) policies
-# Velocity-masked classic control (rl-zoo3 registers these envs: position and angle only, so a memory is needed).
-# Observations and rewards are normalised (VecNormalize): without it the LSTM critic did not learn on
-# CartPoleNoVel-v1 (explained variance about 0 and a random-level return after 20k steps, 1 seed).
-
-# Tuned (lightly: a decayed against a constant learning rate, one setting at a time over 8 variants at 60k steps, then
-# 9 more at 100k, 2 seeds each): 100k steps, 3 seeds, scripts/benchmark.py: final evaluation 500 / 500 / 500
-# (RecurrentPPO with the zoo's ppo_lstm entry: 414.6 +- 120.7); mean training return >= 475 at 25.8k steps (median;
-# 18.7k / 25.8k / 41.5k; RecurrentPPO 21.9k; n_steps 5: 39.4k). See docs/benchmarks/recurrent.md.
-CartPoleNoVel-v1:
+  learning_rate: !!float 3e-4
+  truncation_clip: 5.0
   normalize: true
-  n_envs: 4
-  n_timesteps: !!float 1e5
-  policy: 'MlpLstmPolicy'
-  learning_rate: lin_1e-3
-  n_steps: 10
-  buffer_size: 10000
-  replay_ratio: 8
-  replay_start: 500
-  policy_kwargs: "dict(lstm_hidden_size=64, net_arch=[64])"
-
-# Tuned (lightly: a linearly decayed learning rate against a constant 7e-4, which ended at -1045 and -565 on two
-# seeds; then n_steps 10 against 5): 100k steps, 3 seeds, scripts/benchmark.py: final evaluation -172.8 +- 19.7
-# (-167.4 / -199.2 / -151.7; n_steps 5: -213.3 +- 76.0); RecurrentPPO with the zoo's ppo_lstm entry, 3 seeds:
-# -211.8 +- 41.0. See docs/benchmarks/recurrent.md.
-PendulumNoVel-v1:
-  normalize: true
-  n_envs: 2
-  n_timesteps: !!float 1e5
-  policy: 'MlpLstmPolicy'
-  learning_rate: lin_7e-4
-  n_steps: 10
-  buffer_size: 20000
-  batch_size: 16
-  replay_ratio: 8
-  gamma: 0.95
-  policy_kwargs: "dict(lstm_hidden_size=64, net_arch=[64])"
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
