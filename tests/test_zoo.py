@@ -599,3 +599,30 @@ def test_sampler_tunes_lstm_hidden_size_for_lstm_policies() -> None:
     assert "lstm_hidden_size" not in feedforward["policy_kwargs"]
     model = ACER("MlpLstmPolicy", "CartPole-v1", **{**recurrent, "gamma": recurrent["gamma"]})
     assert model.policy.lstm_hidden_size == 32
+
+
+def test_sampler_leaves_ent_coef_of_a_fixed_std_entry() -> None:
+    """A trial of an entry with a fixed std (Box actions) draws no ent_coef; with a learned std or Discrete it does."""
+    from sb3_acer.zoo import sampler
+
+    params = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
+    params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
+    params.update(q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", log_std_init=-1.0)
+
+    def draw(policy_kwargs: dict[str, Any] | None, n_actions: int, **extra: Any) -> dict[str, Any]:
+        sampler._trial_context.policy_kwargs = policy_kwargs
+        try:  # FixedTrial raises ValueError for a parameter it was not given
+            return sampler.sample_acer_params(optuna.trial.FixedTrial({**params, **extra}), n_actions, 2, {})
+        finally:
+            sampler._trial_context.policy_kwargs = None
+
+    fixed = draw({"learn_std": False}, 1)
+    assert "ent_coef" not in fixed and fixed["policy_kwargs"]["learn_std"] is False
+    assert fixed["policy_kwargs"]["log_std_init"] == -1.0
+    with pytest.raises(ValueError, match="ent_coef"):
+        draw({"learn_std": True}, 1)
+    assert draw({"learn_std": True}, 1, ent_coef=0.01)["ent_coef"] == 0.01
+    assert draw(None, 1, ent_coef=0.02)["ent_coef"] == 0.02
+    assert draw({"learn_std": False}, 0, ent_coef=0.03, trust_region_space="statistics")["ent_coef"] == 0.03
+    model = ACER("MlpPolicy", "Pendulum-v1", **fixed)
+    assert not model.policy.distribution.learn_std

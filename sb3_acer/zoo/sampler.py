@@ -49,7 +49,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
 
     Draws the learning rate, trajectory length ``n_steps``, replayed batch size (segments),
     replay ratio, replay capacity, truncation constant ``c``, trust-region radius ``delta``,
-    average-network decay ``alpha``, entropy and Q coefficients, discount, network size and
+    average-network decay ``alpha``, entropy (not for an entry with a fixed std, ``learn_std=False``, whose entropy
+    does not depend on the policy) and Q coefficients, discount, network size and
     activation, (Box actions, ``n_actions > 0``) the initial log-std, (Discrete actions)
     ``trust_region_space``, and (LSTM policies, in the manager of
     :func:`zoo_train`) ``lstm_hidden_size``. ``n_envs`` is drawn by the
@@ -66,6 +67,10 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     :param additional_args: zoo extras (HER settings), unused
     :return: keyword arguments of the ACER constructor
     """
+    base_policy_kwargs = getattr(_trial_context, "policy_kwargs", None)
+    # A Gaussian with a fixed std (the entry's ``learn_std=False``) has an entropy that does not depend on the
+    # policy's output: its ``ent_coef`` changes nothing, so it is not drawn (the entry's value is kept)
+    fixed_std = n_actions > 0 and isinstance(base_policy_kwargs, dict) and base_policy_kwargs.get("learn_std") is False
     sampled: dict[str, Any] = {
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
         "n_steps": trial.suggest_categorical("n_steps", [5, 10, 20, 40]),
@@ -76,12 +81,13 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
         "truncation_clip": trial.suggest_categorical("truncation_clip", [1.0, 2.0, 5.0, 10.0, 20.0]),
         "trust_region_delta": trial.suggest_float("trust_region_delta", 0.05, 5.0, log=True),
         "one_minus_average_decay": trial.suggest_float("one_minus_average_decay", 1e-3, 0.1, log=True),
-        "ent_coef": trial.suggest_float("ent_coef", 1e-6, 0.1, log=True),
         "q_coef": trial.suggest_float("q_coef", 0.1, 1.0),
         "one_minus_gamma": trial.suggest_float("one_minus_gamma", 1e-4, 0.1, log=True),
         "net_arch": trial.suggest_categorical("net_arch", list(NET_ARCHS)),
         "activation_fn": trial.suggest_categorical("activation_fn", ["tanh", "relu"]),
     }
+    if not fixed_std:
+        sampled["ent_coef"] = trial.suggest_float("ent_coef", 1e-6, 0.1, log=True)
     if n_actions > 0:
         sampled["log_std_init"] = trial.suggest_float("log_std_init", -3.0, 0.5)
     else:  # Discrete: the trust region on the logits or on the probability vector (what delta means depends on it)
@@ -94,7 +100,6 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     for key in ("gamma", "average_decay"):
         trial.set_user_attr(key, hyperparams[key])
 
-    base_policy_kwargs = getattr(_trial_context, "policy_kwargs", None)
     if isinstance(base_policy_kwargs, dict):
         hyperparams["policy_kwargs"] = {**base_policy_kwargs, **hyperparams["policy_kwargs"]}
     return hyperparams
