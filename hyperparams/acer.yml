@@ -156,7 +156,7 @@ Hopper-v5:
 
 # untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0).
 # scripts/benchmark.py protocol, 300k steps: final eval 1738 (seed 0), 2743 (seed 1) and 3292 (seed 2), 2591 +- 644;
-# PPO with the zoo Walker2d-v4 settings, 3 seeds: 1120 +- 342.
+# PPO with the zoo Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0).
 Walker2d-v5:
   <<: *mujoco-defaults
   normalize: true
