@@ -164,7 +164,8 @@ Walker2d-v5:
 
 # untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0; Ant's
 # observation carries unscaled contact forces). Does not learn yet: at 300k steps (seed 0) the training return
-# peaked at 967 (58k steps) and collapsed below 150; a fixed std of 0.3 ended at 377 (PPO with the zoo settings 157).
+# peaked at 967 (58k steps) and collapsed below 150; a fixed std of 0.3 ended at 377, ent_coef 0 at 196 (its
+# training return swung between 200 and 1183); PPO with the zoo settings 157.
 Ant-v5:
   <<: *mujoco-defaults
   normalize: true
