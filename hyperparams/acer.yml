@@ -130,7 +130,8 @@ LunarLanderContinuous-v3:
 # 4442 (seed 0), 3066 (seed 1) and 3397 (seed 2), 3635 +- 586; with the learned std from -0.5: 1711, 5305 and 1562,
 # 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). Earlier at
 # 50k: normalize: true with log_std_init=-1.0 gave 1022 and 193, no robust gain. A 20-trial Optuna study at 60k steps
-# (learning rate, std, c, delta, average decay, q_coef, activation; docs/benchmarks/README.md) found no better setting.
+# (learning rate, std, c, delta, average decay, q_coef, activation; docs/benchmarks/README.md) found no better setting;
+# its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k (seed 0).
 HalfCheetah-v5: &mujoco-defaults
   n_envs: 2
   n_timesteps: !!float 1e6
