@@ -626,3 +626,15 @@ def test_sampler_leaves_ent_coef_of_a_fixed_std_entry() -> None:
     assert draw({"learn_std": False}, 0, ent_coef=0.03, trust_region_space="statistics")["ent_coef"] == 0.03
     model = ACER("MlpPolicy", "Pendulum-v1", **fixed)
     assert not model.policy.distribution.learn_std
+
+
+def test_trial_of_a_fixed_std_entry_draws_no_ent_coef(tmp_path: Path) -> None:
+    """Through the manager: the entry's policy_kwargs reach the sampler, so a fixed-std trial never asks for ent_coef."""
+    overrides = {"replay_start": 0, "policy_kwargs": dict(learn_std=False, net_arch=[16])}
+    manager = _manager(tmp_path, "Pendulum-v1", 200, True, overrides)
+    assert manager.setup_experiment() is None
+    params = {"n_envs": 2, "n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
+    params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
+    params.update(q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", log_std_init=-1.0)
+    # FixedTrial raises ValueError for a parameter it was not given (here ent_coef, if the sampler drew it)
+    assert np.isfinite(manager.objective(optuna.trial.FixedTrial(params)))
