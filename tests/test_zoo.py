@@ -601,13 +601,29 @@ def test_sampler_tunes_lstm_hidden_size_for_lstm_policies() -> None:
     assert model.policy.lstm_hidden_size == 32
 
 
+#: A trial's values for a Box-action entry with a fixed std (no ent_coef: the sampler does not draw it there)
+FIXED_STD_TRIAL_PARAMS: dict[str, Any] = dict(
+    n_steps=5,
+    batch_size=8,
+    replay_ratio=1,
+    buffer_size=5000,
+    net_arch="tiny",
+    learning_rate=1e-3,
+    truncation_clip=10.0,
+    trust_region_delta=1.0,
+    one_minus_average_decay=0.01,
+    q_coef=0.5,
+    one_minus_gamma=0.01,
+    activation_fn="tanh",
+    log_std_init=-1.0,
+)
+
+
 def test_sampler_leaves_ent_coef_of_a_fixed_std_entry() -> None:
     """A trial of an entry with a fixed std (Box actions) draws no ent_coef; with a learned std or Discrete it does."""
     from sb3_acer.zoo import sampler
 
-    params = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
-    params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
-    params.update(q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", log_std_init=-1.0)
+    params = FIXED_STD_TRIAL_PARAMS
 
     def draw(policy_kwargs: dict[str, Any] | None, n_actions: int, **extra: Any) -> dict[str, Any]:
         sampler._trial_context.policy_kwargs = policy_kwargs
@@ -633,8 +649,5 @@ def test_trial_of_a_fixed_std_entry_draws_no_ent_coef(tmp_path: Path) -> None:
     overrides = {"replay_start": 0, "policy_kwargs": dict(learn_std=False, net_arch=[16])}
     manager = _manager(tmp_path, "Pendulum-v1", 200, True, overrides)
     assert manager.setup_experiment() is None
-    params = {"n_envs": 2, "n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
-    params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
-    params.update(q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", log_std_init=-1.0)
     # FixedTrial raises ValueError for a parameter it was not given (here ent_coef, if the sampler drew it)
-    assert np.isfinite(manager.objective(optuna.trial.FixedTrial(params)))
+    assert np.isfinite(manager.objective(optuna.trial.FixedTrial({**FIXED_STD_TRIAL_PARAMS, "n_envs": 2})))
