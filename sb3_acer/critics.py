@@ -72,10 +72,28 @@ class StochasticDuelingCritic(nn.Module):
         :return: ``Q~`` of each action ``(m, N)`` and ``V(x)`` ``(N,)``
         """
         n_actions = actions.shape[0]
-        # (m + n, N, d) and (N, l) -> (m + n, N, l + d)
-        all_actions = th.cat([actions, samples], dim=0).clamp(-1.0, 1.0)
-        inputs = th.cat([latent_vf.expand(all_actions.shape[0], *latent_vf.shape), all_actions], dim=-1)
-        advantages = self.advantage_net(inputs).squeeze(-1)  # (m + n, N)
+        all_actions = th.cat([actions, samples], dim=0).clamp(-1.0, 1.0)  # (m + n, N, d)
+        advantages = self.advantages(latent_vf, all_actions)  # (m + n, N)
         values = self.values(None, latent_vf)  # (N,)
         q_tilde = values + advantages[:n_actions] - advantages[n_actions:].mean(dim=0)
         return q_tilde, values
+
+    def advantages(self, latent_vf: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        ``A(x, a)`` of ``k`` actions per state: ``advantage_net`` on ``(latent, action)``, with its first layer split
+        as ``W [l; a] + b = (W_l l + b) + W_a a``, so that the latent's part is computed once per state rather than
+        once per action (the same function and parameters, at about a ``k``-th of the first layer's cost).
+
+        :param latent_vf: critic latent, ``(N, l)``
+        :param actions: ``(k, N, d)``, already clipped
+        :return: ``(k, N)``
+        """
+        first, *rest = self.advantage_net
+        assert isinstance(first, nn.Linear)
+        latent_dim = latent_vf.shape[-1]
+        latent_part = F.linear(latent_vf, first.weight[:, :latent_dim], first.bias)  # (N, h), once per state
+        action_part = F.linear(actions, first.weight[:, latent_dim:])  # (k, N, h)
+        hidden = latent_part + action_part  # (N, h) + (k, N, h) -> (k, N, h): the first layer's pre-activation
+        for layer in rest:
+            hidden = layer(hidden)
+        return hidden.squeeze(-1)  # (k, N, 1) -> (k, N)

@@ -15,6 +15,7 @@ c_t = min(1, rho_t ** (1/d))      ``retrace_traces``          Algorithm 3, conti
 Q^ret(x_t, a_t)                   ``retrace_targets``         eq. 5
 Q^opc(x_t, a_t)                   ``retrace_targets``, unit   eq. 21 (traces all ones)
                                   traces
+Q^ret and Q^opc together          ``retrace_and_opc_targets`` eq. 5 and 21, one pass
 V(x_{t+1})                        ``next_values``             bootstrap value
 Q(x_t, a_t) or Q~(x_t, a_t)       ``q_taken``                 critic at the taken action
 ================================  ==========================  ===========================
@@ -125,3 +126,27 @@ def retrace_targets(
             corrections.append(th.addcmul(offsets[step], factors[step], corrections[-1]))
         next_corrections = th.stack(corrections[::-1])  # c_{t+1} for t = 0..T-1, (T, B)
         return th.addcmul(one_step, continues, next_corrections)
+
+
+def retrace_and_opc_targets(
+    rewards: th.Tensor, next_values: th.Tensor, q_taken: th.Tensor, traces: th.Tensor, ends: th.Tensor, gamma: float
+) -> tuple[th.Tensor, th.Tensor]:
+    """
+    ``Q^ret`` (eq. 5, with ``traces``) and ``Q^opc`` (eq. 21, unit traces) of the same segments, in one
+    :func:`retrace_targets` pass over the two side by side.
+
+    :param rewards: ``(T, B)``, and the same for ``next_values``, ``q_taken``, ``traces`` and ``ends``
+    :param gamma: discount factor
+    :return: ``Q^ret`` and ``Q^opc``, flat ``(T * B,)`` each
+    """
+    # (T, B) twice -> (T, 2B): the Retrace columns, then the same segments with unit traces
+    both = retrace_targets(
+        rewards.repeat(1, 2),
+        next_values.repeat(1, 2),
+        q_taken.repeat(1, 2),
+        th.cat([traces, th.ones_like(traces)], dim=1),
+        ends.repeat(1, 2),
+        gamma,
+    )
+    q_ret, q_opc = both.chunk(2, dim=1)  # (T, 2B) -> (T, B) twice
+    return q_ret.flatten(), q_opc.flatten()

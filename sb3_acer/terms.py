@@ -32,7 +32,13 @@ from sb3_acer.critics import QCritic, StochasticDuelingCritic
 from sb3_acer.distributions import CategoricalLogits, DiagGaussian
 from sb3_acer.policies import ACERPolicy
 from sb3_acer.surrogates import PolicySurrogate, continuous_policy_gradient, discrete_log_prob_gradient
-from sb3_acer.targets import log_importance_ratio, ratio_from_log, retrace_targets, retrace_traces
+from sb3_acer.targets import (
+    log_importance_ratio,
+    ratio_from_log,
+    retrace_and_opc_targets,
+    retrace_targets,
+    retrace_traces,
+)
 
 
 class UpdateTerms(NamedTuple):
@@ -158,14 +164,16 @@ def continuous_terms(
     behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
     sampled = distribution.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
     sdn_samples = distribution.sample(phi, n_sdn_samples)  # u_i ~ pi(.|x_t), (n, T * B, d)
-    # (2, T * B, d) -> Q~ (2, T * B): at the taken and at the sampled action
-    q_tilde, values = critic(latent_all[:n_rows], th.stack([actions, sampled]), sdn_samples)
+    # the taken and the sampled action together, for Q~ and each per-state function below: (2, T * B, d)
+    taken_and_sampled = th.stack([actions, sampled])
+    q_tilde, values = critic(latent_all[:n_rows], taken_and_sampled, sdn_samples)  # Q~ (2, T * B), V (T * B,)
     q_taken, q_sampled = q_tilde
     with th.no_grad():
         extra_values = critic.values(None, latent_all[n_rows:])  # (B + K,)
-    log_prob_taken = distribution.log_prob(phi, actions)
-    log_prob_sampled = distribution.log_prob(phi, sampled)
-    behaviour_log_prob_taken = distribution.behaviour_log_prob(behaviour_stats, actions)
+    # (2, T * B, d) -> (2, T * B)
+    log_prob_taken, log_prob_sampled = distribution.log_prob(phi, taken_and_sampled)
+    behaviour_log_prob_taken, behaviour_log_prob_sampled = distribution.behaviour_log_prob(behaviour_stats, taken_and_sampled)
+    log_prob_grad_taken, log_prob_grad_sampled = distribution.log_prob_gradient(phi, taken_and_sampled)  # (2, T * B, p)
     log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)
     ratio = ratio_from_log(log_ratio)
     next_values = next_state_values(th.cat([values.detach(), extra_values]), batch)
@@ -173,19 +181,18 @@ def continuous_terms(
     q_taken_tb = q_taken.detach().view(n_steps, n_seg)
     # min(1, rho^(1/d)) from the unclamped log-ratio: a clamped one would put a floor exp(-20/d) under the traces
     traces = retrace_traces(log_ratio, distribution.action_dim).view(n_steps, n_seg)
-    q_ret = retrace_targets(batch.rewards, next_values, q_taken_tb, traces, ends, gamma).flatten()
-    q_opc = retrace_targets(batch.rewards, next_values, q_taken_tb, th.ones_like(traces), ends, gamma).flatten()
+    q_ret, q_opc = retrace_and_opc_targets(batch.rewards, next_values, q_taken_tb, traces, ends, gamma)
     surrogate, surrogate_grad = continuous_policy_gradient(
         log_prob_taken,
         behaviour_log_prob_taken,
         q_opc,
         log_prob_sampled,
-        distribution.behaviour_log_prob(behaviour_stats, sampled),
+        behaviour_log_prob_sampled,
         q_sampled,
         values,
         truncation_clip,
-        distribution.log_prob_gradient(phi, actions),
-        distribution.log_prob_gradient(phi, sampled),
+        log_prob_grad_taken,
+        log_prob_grad_sampled,
     )
     # eq. 14: (Q^ret - Q~) grad Q~ + min(1, rho) (Q^ret - Q~) grad V (the clamped rho is exact to exp(-20) here)
     value_target = (th.clamp(ratio, max=1.0) * (q_ret - q_taken) + values).detach()

@@ -61,7 +61,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_atari_env, make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecFrameStack, unwrap_vec_normalize
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, unwrap_vec_normalize
 from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -581,10 +581,12 @@ def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Pa
 
 def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str = "CartPole-v1") -> dict[str, Any]:
     """
-    Wall time, env steps/s and updates of one fresh model's ``learn()`` (construction not timed). An ALE game runs
+    Wall time, env steps/s (per wall-clock second and per second of this process's CPU time, which other jobs on a
+    shared machine disturb far less) and updates of one fresh model's ``learn()`` (construction not timed). An ALE game runs
     with SB3's ``AtariWrapper``, 4 stacked frames and ``CnnPolicy``; PPO (Atari only) with the zoo's Atari rollout
     and epochs (``n_steps=128``, 4 epochs of batch 256).
     """
+    env: VecEnv
     if is_atari(env_id):
         env = VecFrameStack(make_atari_env(env_id, n_envs=8, seed=seed), n_stack=4)
         policy = "CnnPolicy"
@@ -596,12 +598,14 @@ def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str 
         model = PPO(policy, env, n_steps=128, n_epochs=4, batch_size=256, seed=seed, device=device)
     else:
         model = A2C(policy, env, n_steps=20, seed=seed, device=device)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(timesteps)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     return {
         "wall_s": wall,
         "steps_per_s": model.num_timesteps / wall,
+        "cpu_s": cpu,
+        "cpu_steps_per_s": model.num_timesteps / cpu,
         "n_updates": model._n_updates,
         "device": str(model.device),
         "policy": type(model.policy).__name__,
@@ -612,7 +616,8 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     """
     Training env steps/s of ACER (``replay_ratio=4``, ``replay_start=0``) and A2C on the first of ``--envs``
     (CartPole-v1; Pendulum-v1 for the continuous update; an ALE game for the CNN update, with PPO too), 8 envs,
-    ``n_steps=20``, one torch thread, in alternating rounds (``--repeats``); medians over the repeats.
+    ``n_steps=20``, one torch thread, in alternating rounds (``--repeats``); medians over the repeats, of the wall-clock
+    steps/s and of the steps per second of CPU time (the steadier of the two where other jobs share the CPU).
     """
     th.set_num_threads(1)
     timesteps = int(args.timesteps or 50_000)
@@ -621,8 +626,13 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     for repeat in range(args.repeats):
         for algo in runs:
             runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device, env_id))
-            print(f"throughput {algo:<4} repeat {repeat}: {runs[algo][-1]['steps_per_s']:.0f} steps/s")
+            run = runs[algo][-1]
+            print(
+                f"throughput {algo:<4} repeat {repeat}: {run['steps_per_s']:.0f} steps/s, "
+                f"{run['cpu_steps_per_s']:.0f} per CPU second"
+            )
     median = {algo: float(np.median([r["steps_per_s"] for r in group])) for algo, group in runs.items()}
+    cpu_median = {algo: float(np.median([r["cpu_steps_per_s"] for r in group])) for algo, group in runs.items()}
     peers = [algo for algo in runs if algo != "acer"]
     return {
         "env": env_id,
@@ -637,6 +647,9 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
         "acer_steps_per_s": median["acer"],
         **{f"{algo}_steps_per_s": median[algo] for algo in peers},
         **{f"ratio_acer_over_{algo}": median["acer"] / median[algo] for algo in peers},
+        "acer_cpu_steps_per_s": cpu_median["acer"],
+        **{f"{algo}_cpu_steps_per_s": cpu_median[algo] for algo in peers},
+        **{f"cpu_ratio_acer_over_{algo}": cpu_median["acer"] / cpu_median[algo] for algo in peers},
     }
 
 

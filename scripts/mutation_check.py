@@ -134,8 +134,8 @@ MUTANTS = [
     Mutant(
         "M14",
         "sb3_acer/terms.py",
-        "distribution.behaviour_log_prob(behaviour_stats, sampled),",
-        "log_prob_sampled,",
+        "        behaviour_log_prob_sampled,\n",
+        "        log_prob_sampled,\n",
         "eq. 16: rho' of the sampled action taken as 1",
     ),
     Mutant(
@@ -194,6 +194,13 @@ MUTANTS = [
         "continues = gamma * (1.0 - ends)  # (T, B)",
         "continues = gamma * th.ones_like(ends)  # (T, B)",
         "Retrace: corrections not cut at episode ends",
+    ),
+    Mutant(
+        "M58",
+        "sb3_acer/targets.py",
+        "th.cat([traces, th.ones_like(traces)], dim=1),",
+        "th.cat([traces, traces], dim=1),",
+        "eq. 21: Q_opc computed with the Retrace traces instead of unit traces",
     ),
     # ---------------------------------------------------------------- surrogates.py
     Mutant(
@@ -322,6 +329,20 @@ MUTANTS = [
         "all_actions = th.cat([actions, samples], dim=0).clamp(-1.0, 1.0)",
         "all_actions = th.cat([actions, samples], dim=0)",
         "the critic sees the unclipped action",
+    ),
+    Mutant(
+        "M56",
+        "sb3_acer/critics.py",
+        "F.linear(latent_vf, first.weight[:, :latent_dim], first.bias)",
+        "F.linear(latent_vf, first.weight[:, :latent_dim])",
+        "stochastic dueling network: the split first layer of A loses its bias",
+    ),
+    Mutant(
+        "M57",
+        "sb3_acer/critics.py",
+        "F.linear(actions, first.weight[:, latent_dim:])",
+        "F.linear(actions, first.weight[:, latent_dim - 1 : -1])",
+        "stochastic dueling network: the action part of the split first layer reads the wrong weight columns",
     ),
     # ---------------------------------------------------------------- buffers.py
     Mutant(

@@ -284,6 +284,9 @@ def test_benchmark_throughput_smoke(tmp_path: Path) -> None:
     _run("--throughput", "--timesteps", "800", "--repeats", "1", "--device", "cpu", "--out", str(tmp_path))
     result = json.loads((tmp_path / "throughput.json").read_text())
     assert result["acer_steps_per_s"] > 0 and result["a2c_steps_per_s"] > 0
+    # the CPU-time figures are medians of the runs' own, and their ratio is of those medians
+    assert result["acer_cpu_steps_per_s"] == pytest.approx(result["runs"]["acer"][0]["cpu_steps_per_s"])
+    assert result["cpu_ratio_acer_over_a2c"] == pytest.approx(result["acer_cpu_steps_per_s"] / result["a2c_cpu_steps_per_s"])
     assert result["ratio_acer_over_a2c"] > 0
 
 

@@ -76,6 +76,34 @@ def test_stochastic_dueling_network_expectation(n_samples: int) -> None:
     assert q_tilde[0].std() > 0
 
 
+@pytest.mark.parametrize("advantage_net_arch", [[], [8, 4]])
+def test_dueling_advantages_equal_the_head_on_the_concatenated_input(advantage_net_arch: list[int]) -> None:
+    """
+    ``A(x, a)`` with the first layer split into its latent and action parts is ``advantage_net`` on ``(latent, a)``
+    (the reference builds that input by hand), in value and in the gradients w.r.t. the latent and every parameter.
+    """
+    th.manual_seed(3)
+    policy = make_policy(spaces.Box(-1.0, 1.0, (2,), dtype=np.float32), advantage_net_arch=advantage_net_arch)
+    critic = policy.critic
+    latent = th.randn(6, 8, requires_grad=True)
+    actions = th.rand(3, 6, 2) * 2 - 1  # (k, N, d)
+
+    def gradients(output: th.Tensor) -> list[th.Tensor]:
+        weights = th.randn_like(output)  # a random linear functional, so that every output row counts
+        return list(th.autograd.grad((output * weights).sum(), [latent, *critic.advantage_net.parameters()]))
+
+    th.manual_seed(4)
+    split = critic.advantages(latent, actions)
+    split_grads = gradients(split)
+    th.manual_seed(4)
+    concatenated = critic.advantage_net(th.cat([latent.expand(3, 6, 8), actions], dim=-1)).squeeze(-1)
+    reference_grads = gradients(concatenated)
+    assert split.shape == (3, 6)
+    th.testing.assert_close(split, concatenated)
+    for grad, reference in zip(split_grads, reference_grads, strict=True):
+        th.testing.assert_close(grad, reference)
+
+
 def test_list_of_dict_net_arch_is_accepted_with_a_warning() -> None:
     """SB3 < 1.8's ``net_arch=[dict(pi=..., vf=...)]`` builds ``net_arch[0]``, with a deprecation warning, as A2C/PPO do."""
     obs_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)

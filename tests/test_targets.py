@@ -9,6 +9,7 @@ from sb3_acer.targets import (
     importance_ratio,
     log_importance_ratio,
     ratio_from_log,
+    retrace_and_opc_targets,
     retrace_targets,
     retrace_traces,
 )
@@ -66,6 +67,21 @@ def test_retrace_matches_brute_force_forward_sum(n_steps: int, n_seg: int, gamma
         inputs = _random_inputs(n_steps, n_seg, seed=1000 * n_steps + 10 * n_seg + seed)
         expected = _brute_force_retrace(gamma=gamma, **inputs)
         np.testing.assert_allclose(_call(inputs, gamma), expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("n_steps, n_seg", [(1, 1), (5, 3), (8, 2)])
+def test_retrace_and_opc_targets_match_brute_force_sums(n_steps: int, n_seg: int) -> None:
+    """One pass for both targets: Q^ret with the traces, Q^opc with unit traces (eq. 21), each a brute-force sum."""
+    inputs = _random_inputs(n_steps, n_seg, seed=n_steps + 10 * n_seg)
+    tensors = {key: th.as_tensor(value, dtype=th.float64) for key, value in inputs.items()}
+    q_ret, q_opc = retrace_and_opc_targets(gamma=0.95, **tensors)
+    assert q_ret.shape == q_opc.shape == (n_steps * n_seg,)
+    expected_ret = _brute_force_retrace(**inputs, gamma=0.95)
+    expected_opc = _brute_force_retrace(**{**inputs, "traces": np.ones((n_steps, n_seg))}, gamma=0.95)
+    np.testing.assert_allclose(q_ret.numpy(), expected_ret.flatten(), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(q_opc.numpy(), expected_opc.flatten(), rtol=1e-10, atol=1e-10)
+    if n_steps > 1:  # the traces matter, so the two targets cannot both be right by swapping
+        assert not np.allclose(expected_ret, expected_opc)
 
 
 def test_retrace_hand_computed_tiny_example() -> None:
