@@ -240,8 +240,8 @@ class DiagGaussian:
         ``(a - mean) / std^2`` w.r.t. the mean and ``(a - mean)^2 / std^2 - 1`` w.r.t. each (unclamped) log-std.
 
         :param stats: ``phi``, ``(N, p)``
-        :param actions: actions, ``(N, d)``
-        :return: ``(N, p)``
+        :param actions: actions, ``(N, d)``, or ``k`` actions per state ``(k, N, d)``
+        :return: ``(N, p)``, or ``(k, N, p)``
         """
         with th.no_grad():
             mean, log_std = self.mean_log_std(stats)

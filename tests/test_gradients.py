@@ -172,6 +172,14 @@ def test_gaussian_log_prob_gradient_matches_autograd(learn_std: bool) -> None:
         actions = th.randn(32, 3, generator=th.Generator().manual_seed(seed + 7), dtype=th.float64) * 1.5
         expected = _autograd(lambda phi, a=actions: distribution.log_prob(phi, a), stats)
         th.testing.assert_close(distribution.log_prob_gradient(stats, actions), expected, rtol=1e-10, atol=1e-12)
+    # several actions per state, stacked (k, N, d) as the update passes the taken and the sampled one: row j of the
+    # result is autograd of log f(a_j | phi) for the j-th set of actions
+    stacked = th.randn(2, 32, 3, generator=th.Generator().manual_seed(11), dtype=th.float64) * 1.5
+    got = distribution.log_prob_gradient(stats, stacked)
+    assert got.shape == (2, *stats.shape)
+    for j in range(2):
+        expected = _autograd(lambda phi, a=stacked[j]: distribution.log_prob(phi, a), stats)
+        th.testing.assert_close(got[j], expected, rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.parametrize("clip", [0.5, 1.0, 10.0])
