@@ -108,6 +108,7 @@ class RunSpec:
     acer_yml: str
     env_kwargs: str | None = None  # the zoo's --env-kwargs (and --eval-env-kwargs), e.g. "max_num_frames_per_episode:108000"
     peer_yml: str | None = None  # a peer's hyperparameter file in place of the installed zoo's (--peer-yml)
+    stochastic_eval: bool = False  # also evaluate with actions sampled from the policy (--stochastic-eval)
 
 
 # ---------------------------------------------------------------------- hyperparameters
@@ -295,10 +296,15 @@ def steps_to_threshold(steps: list[int], returns: list[float], threshold: float 
     return int(steps[reached[0] + WINDOW - 1]) if reached.size else None
 
 
-def evaluate(model: BaseAlgorithm, manager: ExperimentManager, spec: RunSpec) -> tuple[float, float]:
+def evaluate(
+    model: BaseAlgorithm, manager: ExperimentManager, spec: RunSpec, deterministic: bool = True
+) -> tuple[float, float]:
     """
-    Deterministic evaluation on a separate env made by the zoo (its wrappers; ``VecNormalize`` frozen, with the
-    observation statistics of training), seeded with the run's seed + ``EVAL_SEED_OFFSET``.
+    Evaluation on a separate env made by the zoo (its wrappers; ``VecNormalize`` frozen, with the observation
+    statistics of training), seeded with the run's seed + ``EVAL_SEED_OFFSET``.
+
+    :param deterministic: act with the policy's mode (the greedy action), else sample from the policy
+    :return: the mean and std of the episode returns
     """
     with contextlib.redirect_stdout(io.StringIO()):
         eval_env = manager.create_envs(1, eval_env=True)
@@ -307,7 +313,7 @@ def evaluate(model: BaseAlgorithm, manager: ExperimentManager, spec: RunSpec) ->
     eval_norm = unwrap_vec_normalize(eval_env)
     if train_norm is not None and eval_norm is not None:
         eval_norm.obs_rms = copy.deepcopy(train_norm.obs_rms)
-    mean, std = evaluate_policy(model, eval_env, n_eval_episodes=spec.eval_episodes, deterministic=True)
+    mean, std = evaluate_policy(model, eval_env, n_eval_episodes=spec.eval_episodes, deterministic=deterministic)
     eval_env.close()
     assert isinstance(mean, float) and isinstance(std, float)  # not return_episode_rewards
     return float(mean), float(std)
@@ -328,6 +334,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             manager.learn(model)  # model.learn(n_timesteps, callback=the zoo's callbacks), then the env is closed
             wall = time.perf_counter() - start
             eval_mean, eval_std = evaluate(model, manager, spec)
+            if spec.stochastic_eval:
+                record["eval_stochastic_mean"], record["eval_stochastic_std"] = evaluate(model, manager, spec, False)
         record.update(
             device=str(model.device),
             timesteps=int(model.num_timesteps),
@@ -387,7 +395,17 @@ def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
             env_kwargs = args.env_kwargs if is_atari(env_id) else None
             specs += [
                 RunSpec(
-                    env_id, algo, seed, budget, threshold, args.eval_episodes, args.device, args.acer_yml, env_kwargs, peer_yml
+                    env_id,
+                    algo,
+                    seed,
+                    budget,
+                    threshold,
+                    args.eval_episodes,
+                    args.device,
+                    args.acer_yml,
+                    env_kwargs,
+                    peer_yml,
+                    args.stochastic_eval,
                 )
                 for seed in args.seeds
             ]
@@ -479,6 +497,13 @@ def env_table(env_id: str, runs: list[dict[str, Any]], algos: list[str]) -> str:
             f"| {np.median([r['wall_s'] for r in group]):.1f} | {speed:.0f} "
             f"| {np.median([r['peak_mem_mb'] for r in group]):.0f} | {ratio_steps} | {ratio_speed} |"
         )
+    sampled = {algo: [r for r in group if "eval_stochastic_mean" in r] for algo, group in by_algo.items()}
+    if any(sampled.values()):  # runs made with --stochastic-eval
+        lines += ["", "| algo | seeds | final eval with sampled actions (mean ± std over seeds) |", "|---|---|---|"]
+        for algo, group in sampled.items():
+            if group:
+                values = [r["eval_stochastic_mean"] for r in group]
+                lines.append(f"| {algo} | {len(group)} | {np.mean(values):.1f} ± {np.std(values):.1f} |")
     return "\n".join(lines)
 
 
@@ -702,6 +727,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="default: 0 1 2 (--from-jsonl: all)")
     parser.add_argument("--timesteps", type=int, default=None, help="budget per run (default: ACER YAML n_timesteps)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="default: 10 (--protocol atari100k: 30)")
+    parser.add_argument(
+        "--stochastic-eval",
+        action="store_true",
+        help="after the deterministic evaluation, a second one with actions sampled from the policy "
+        "(recorded as eval_stochastic_mean / eval_stochastic_std; the scores stay the deterministic ones)",
+    )
     parser.add_argument(
         "--protocol",
         choices=["atari100k"],

@@ -199,9 +199,12 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
     result = _run(
         "--envs", "CartPole-v1", "--algos", "acer", "a2c", "--seeds", "0", "--timesteps", "2000",
         "--eval-episodes", "2", "--workers", "2", "--device", "cpu", "--acer-yml", str(acer_yml), "--out", str(out),
+        "--stochastic-eval",
     )  # fmt: skip
     records = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert sorted(r["algo"] for r in records) == ["a2c", "acer"]
+    # --stochastic-eval: a second evaluation, with sampled actions, beside the deterministic one (CartPole: 1-500)
+    assert all(1.0 <= r["eval_stochastic_mean"] <= 500.0 and r["eval_stochastic_std"] >= 0.0 for r in records)
     for record in records:
         assert "error" not in record, record["error"]
         assert record["env"] == "CartPole-v1" and record["seed"] == 0 and record["timesteps"] >= 2000
@@ -210,6 +213,7 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
         assert record["zoo_command"].startswith(f"python scripts/train.py --algo {record['algo']} --env CartPole-v1 -n 2000")
     table = (out / "table.md").read_text()
     assert "### CartPole-v1" in table and "| acer |" in table and "| a2c |" in table
+    assert "final eval with sampled actions" in table
     assert "| acer |" in result.stdout
     acer_record = next(r for r in records if r["algo"] == "acer")
     assert 0.0 <= acer_record["train_diagnostics"]["trust_region_active"]["mean"] <= 1.0
