@@ -163,13 +163,15 @@ Walker2d-v5:
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
-# untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0; Ant's
-# observation carries unscaled contact forces). Does not learn yet: at 300k steps (seed 0) the training return
-# peaked at 967 (58k steps) and collapsed below 150; a fixed std of 0.3 ended at 377, ent_coef 0 at 196 (its
-# training return swung between 200 and 1183); PPO with the zoo settings 157.
+# tuned lightly (four settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
+# log_std_init=-1.0) with a third of their learning rate. scripts/benchmark.py protocol, 300k steps: final eval 1766
+# (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365, training returns still rising at the end; PPO with the zoo
+# Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the training return peaked at 967 (58k steps) and collapsed below 150;
+# a fixed std of 0.3 ended at 377, ent_coef 0 at 196.
 Ant-v5:
   <<: *mujoco-defaults
   normalize: true
+  learning_rate: !!float 1e-4
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # untuned starting point
