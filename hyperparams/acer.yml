@@ -163,7 +163,7 @@ Walker2d-v5:
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
-# tuned lightly (four settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
+# Tuned lightly (four settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
 # log_std_init=-1.0) with a third of their learning rate. scripts/benchmark.py protocol, 300k steps: final eval 1766
 # (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365, training returns still rising at the end; PPO with the zoo
 # Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the training return peaked at 967 (58k steps) and collapsed below 150;
