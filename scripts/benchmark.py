@@ -656,9 +656,6 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
                 f"throughput {algo:<4} repeat {repeat}: {run['steps_per_s']:.0f} steps/s, "
                 f"{run['cpu_steps_per_s']:.0f} per CPU second"
             )
-    median = {algo: float(np.median([r["steps_per_s"] for r in group])) for algo, group in runs.items()}
-    cpu_median = {algo: float(np.median([r["cpu_steps_per_s"] for r in group])) for algo, group in runs.items()}
-    peers = [algo for algo in runs if algo != "acer"]
     return {
         "env": env_id,
         "n_envs": 8,
@@ -669,12 +666,21 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
         "device": runs["acer"][0]["device"],
         "torch_threads": th.get_num_threads(),
         "runs": runs,
-        "acer_steps_per_s": median["acer"],
-        **{f"{algo}_steps_per_s": median[algo] for algo in peers},
-        **{f"ratio_acer_over_{algo}": median["acer"] / median[algo] for algo in peers},
-        "acer_cpu_steps_per_s": cpu_median["acer"],
-        **{f"{algo}_cpu_steps_per_s": cpu_median[algo] for algo in peers},
-        **{f"cpu_ratio_acer_over_{algo}": cpu_median["acer"] / cpu_median[algo] for algo in peers},
+        **_medians_and_ratios(runs, "steps_per_s", ratio_prefix=""),
+        **_medians_and_ratios(runs, "cpu_steps_per_s", ratio_prefix="cpu_"),
+    }
+
+
+def _medians_and_ratios(runs: dict[str, list[dict[str, Any]]], key: str, ratio_prefix: str) -> dict[str, float]:
+    """
+    ``{algo}_{key}``: the median of ``key`` over each algorithm's runs, and ``{ratio_prefix}ratio_acer_over_{peer}``:
+    ACER's median over each peer's.
+    """
+    median = {algo: float(np.median([run[key] for run in group])) for algo, group in runs.items()}
+    peers = [algo for algo in runs if algo != "acer"]
+    return {
+        **{f"{algo}_{key}": value for algo, value in median.items()},
+        **{f"{ratio_prefix}ratio_acer_over_{algo}": median["acer"] / median[algo] for algo in peers},
     }
 
 
