@@ -192,6 +192,12 @@ class ACERPolicy(BasePolicy):
             gains.update({head: 1.0 for head in self.critic.children()})
             for module, gain in gains.items():
                 module.apply(partial(self.init_weights, gain=gain))
+        #: NatureCNN runs in channels-last memory order (weights here, images in :meth:`_preprocess`): the same
+        #: convolutions, whose forward and backward are about 1.3x faster on CPU (docs/benchmarks/atari100k.md)
+        self.channels_last = isinstance(self.features_extractor, NatureCNN)
+        if self.channels_last:
+            # after the init, which views the weights as 2-D (torch's stubs of ``Module.to`` omit ``memory_format``)
+            self.features_extractor.to(memory_format=th.channels_last)  # type: ignore[call-overload]
         self.average_policy = AveragePolicy(
             self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std, self.lstm
         )
@@ -265,8 +271,23 @@ class ACERPolicy(BasePolicy):
         return self._average_statistics(self._preprocess(obs))
 
     def _preprocess(self, obs: PyTorchObs) -> PyTorchObs:
-        """What ``extract_features`` does before the features extractor (images: uint8 to float in [0, 1])."""
+        """
+        What ``extract_features`` does before the features extractor: images from uint8 to float in [0, 1], and for
+        NatureCNN in channels-last memory order (the values and the shape ``(N, C, H, W)`` are unchanged).
+        """
+        if self.channels_last and isinstance(obs, th.Tensor) and obs.dim() == 4:
+            obs = obs.contiguous(memory_format=th.channels_last)  # before the float conversion: 4x fewer bytes to move
         return preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)
+
+    def extract_features(self, obs: PyTorchObs, features_extractor: BaseFeaturesExtractor) -> th.Tensor:
+        """
+        :meth:`_preprocess`, then the features extractor.
+
+        :param obs: observations
+        :param features_extractor: the online or the average network's features extractor
+        :return: the features
+        """
+        return features_extractor(self._preprocess(obs))
 
     def _statistics(self, preprocessed: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """:meth:`statistics` of observations already through :meth:`_preprocess`."""

@@ -470,4 +470,8 @@ def test_one_preprocessing_for_both_networks(layout: str, monkeypatch: pytest.Mo
         got = model.policy.batch_statistics_and_average(batch)
     for value, expected in zip(got, (stats_all, latent_all, average_stats), strict=True):
         th.testing.assert_close(value, expected, rtol=0, atol=0)
-    assert len(calls) == 1 and calls[0] is batch.observations
+    assert len(calls) == 1
+    if layout == "dict":
+        assert calls[0] is batch.observations
+    else:  # CnnPolicy: the same images, in channels-last memory order
+        assert th.equal(calls[0], batch.observations) and calls[0].is_contiguous(memory_format=th.channels_last)

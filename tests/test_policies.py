@@ -1,5 +1,7 @@
 """Policy maths against independent references: torch.distributions, and Monte Carlo for the dueling network."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch as th
@@ -163,3 +165,52 @@ def test_average_network_runs_in_eval_mode_and_averages_batch_norm_statistics() 
     assert not th.allclose(online_bn.running_mean, before)  # the online passes above moved the online statistics
     policy.update_average(0.25)
     th.testing.assert_close(average_bn.running_mean, 0.25 * before + 0.75 * online_bn.running_mean)
+
+
+def test_nature_cnn_runs_channels_last_with_the_maths_of_the_standard_layout(tmp_path) -> None:
+    """
+    ``CnnPolicy`` keeps NatureCNN's weights and images in channels-last memory order: its features, gradients, average
+    network and saved model are those of the same weights in the standard (N, C, H, W) layout.
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.envs import FakeImageEnv
+    from stable_baselines3.common.preprocessing import preprocess_obs
+
+    from sb3_acer import ACER
+    from sb3_acer.policies import ACERCnnPolicy
+
+    # 3 channels: with one channel both layouts are the same bytes, and the test could not tell them apart
+    env = make_vec_env(lambda: FakeImageEnv(screen_height=36, screen_width=36, n_channels=3, discrete=True), n_envs=2)
+    kwargs = dict(net_arch=[16], features_extractor_kwargs=dict(features_dim=16))
+    model = ACER("CnnPolicy", env, n_steps=4, buffer_size=80, batch_size=2, replay_start=0, policy_kwargs=kwargs, seed=0)
+    model.learn(24)  # updates with fused Adam and Polyak averaging on the channels-last weights
+    policy = model.policy
+    assert isinstance(policy, ACERCnnPolicy) and policy.channels_last and model._n_updates > 2
+    for extractor in (policy.features_extractor, policy.average_policy.features_extractor):
+        convs = [m for m in extractor.modules() if isinstance(m, nn.Conv2d)]
+        assert convs and all(c.weight.is_contiguous(memory_format=th.channels_last) for c in convs)
+        assert not any(c.weight.is_contiguous() for c in convs)
+
+    obs = th.as_tensor(np.stack([policy.observation_space.sample() for _ in range(5)]))  # (5, 3, 36, 36) uint8
+    assert policy._preprocess(obs).is_contiguous(memory_format=th.channels_last)
+    reference = copy.deepcopy(policy.features_extractor).to(memory_format=th.contiguous_format)
+    standard = preprocess_obs(obs, policy.observation_space).contiguous()
+    features, expected = policy.extract_features(obs, policy.features_extractor), reference(standard)
+    th.testing.assert_close(features, expected, rtol=1e-5, atol=1e-5)
+    policy.zero_grad(set_to_none=True)  # the last update's gradients
+    reference.zero_grad(set_to_none=True)
+    features.square().sum().backward()
+    expected.square().sum().backward()
+    for param, ref in zip(policy.features_extractor.parameters(), reference.parameters(), strict=True):
+        assert param.grad is not None and ref.grad is not None
+        th.testing.assert_close(param.grad, ref.grad, rtol=1e-4, atol=1e-6)
+    average = policy.average_policy.features_extractor
+    average_reference = copy.deepcopy(average).to(memory_format=th.contiguous_format)
+    th.testing.assert_close(policy.extract_features(obs, average), average_reference(standard), rtol=1e-5, atol=1e-5)
+
+    model.save(tmp_path / "model.zip")
+    loaded = ACER.load(tmp_path / "model.zip")
+    assert loaded.policy.channels_last
+    for name, value in policy.state_dict().items():
+        th.testing.assert_close(loaded.policy.state_dict()[name], value, rtol=0, atol=0, msg=name)
+    th.testing.assert_close(loaded.policy.statistics(obs)[0], policy.statistics(obs)[0], rtol=0, atol=0)
