@@ -6,10 +6,10 @@
 #       --env-kwargs max_num_frames_per_episode:108000
 #
 # Updates per env step: (1 + 8) / (4 * 20) = 0.11, each on 16 segments of 20 steps; replay memory: 100k steps of
-# 7.1 KB, 0.7 GB. Untuned. Measured so far on four games of the protocol, one seed (docs/benchmarks/atari100k.md),
+# 7.1 KB, 0.7 GB. Untuned. Measured on the five games of the protocol, one seed (docs/benchmarks/atari100k.md),
 # 30 full games: Breakout 20.6 +- 6.1 (human-normalised 0.657; PPO with the zoo's atari entry: 2.1), Boxing 0.7 +- 8.0
-# (0.047; PPO -28.2), Pong -20.7 +- 0.5 (0.000; PPO -21.0), Qbert 216.7 +- 47.1 (0.004; PPO 250.0); mean of the four
-# 0.177.
+# (0.047; PPO -28.2), Pong -20.7 +- 0.5 (0.000; PPO -21.0), MsPacman 396.0 +- 172.8 (0.013; PPO 210.0), Qbert
+# 216.7 +- 47.1 (0.004; PPO 250.0); mean of the five 0.144.
 
 atari:
   env_wrapper:
