@@ -125,27 +125,29 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# untuned starting point (the MuJoCo entries share these settings, HalfCheetah's fixed std excepted).
-# scripts/benchmark.py protocol, 300k steps, with a fixed std of 0.3 (learn_std=False, log_std_init=-1.2): final eval
-# 4442 (seed 0), 3066 (seed 1) and 3397 (seed 2), 3635 +- 586; with the learned std from -0.5: 1711, 5305 and 1562,
-# 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). Earlier at
-# 50k: normalize: true with log_std_init=-1.0 gave 1022 and 193, no robust gain. A 20-trial Optuna study at 60k steps
-# (learning rate, std, c, delta, average decay, q_coef, activation; docs/benchmarks/README.md) found no better setting;
-# its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k (seed 0).
-HalfCheetah-v5: &mujoco-defaults
-  n_envs: 2
-  n_timesteps: !!float 1e6
-  policy: 'MlpPolicy'
-  n_steps: 5
-  buffer_size: 100000
-  batch_size: 16
-  replay_ratio: 8
-  replay_start: 10000
-  gamma: 0.99
-  ent_coef: 0.001
-  learning_rate: !!float 3e-4
-  truncation_clip: 5.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
+# Tuned lightly (the trust region off against on, 3 seeds each; the other MuJoCo entries share the settings under
+# `<<:` but keep the trust region). scripts/benchmark.py protocol, 300k steps, fixed std 0.3 (learn_std=False,
+# log_std_init=-1.2): final eval 6297 (seed 0), 3309 (seed 1) and 3760 (seed 2), 4455 +- 1315 without the trust region;
+# 4442, 3066 and 3397, 3635 +- 586 with it (it bound on 22-24% of the states); with the learned std from -0.5 and the
+# trust region: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). A
+# 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
+# docs/benchmarks/README.md) found no better setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k.
+HalfCheetah-v5:
+  <<: &mujoco-defaults
+    n_envs: 2
+    n_timesteps: !!float 1e6
+    policy: 'MlpPolicy'
+    n_steps: 5
+    buffer_size: 100000
+    batch_size: 16
+    replay_ratio: 8
+    replay_start: 10000
+    gamma: 0.99
+    ent_coef: 0.001
+    learning_rate: !!float 3e-4
+    truncation_clip: 5.0
+    policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
+  trust_region: false
 
 # untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
 # normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
