@@ -1,16 +1,21 @@
 """Policy maths against independent references: torch.distributions, and Monte Carlo for the dueling network."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.envs import FakeImageEnv
+from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.distributions import Categorical, Normal, kl_divergence
 
-from sb3_acer.policies import ACERPolicy
+from sb3_acer import ACER
+from sb3_acer.policies import ACERCnnPolicy, ACERPolicy
 
 
 def make_policy(action_space: spaces.Space, **kwargs) -> ACERPolicy:
@@ -167,18 +172,11 @@ def test_average_network_runs_in_eval_mode_and_averages_batch_norm_statistics() 
     th.testing.assert_close(average_bn.running_mean, 0.25 * before + 0.75 * online_bn.running_mean)
 
 
-def test_nature_cnn_runs_channels_last_with_the_maths_of_the_standard_layout(tmp_path) -> None:
+def test_nature_cnn_runs_channels_last_with_the_maths_of_the_standard_layout(tmp_path: Path) -> None:
     """
     ``CnnPolicy`` keeps NatureCNN's weights and images in channels-last memory order: its features, gradients, average
     network and saved model are those of the same weights in the standard (N, C, H, W) layout.
     """
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.envs import FakeImageEnv
-    from stable_baselines3.common.preprocessing import preprocess_obs
-
-    from sb3_acer import ACER
-    from sb3_acer.policies import ACERCnnPolicy
-
     # 3 channels: with one channel both layouts are the same bytes, and the test could not tell them apart
     env = make_vec_env(lambda: FakeImageEnv(screen_height=36, screen_width=36, n_channels=3, discrete=True), n_envs=2)
     kwargs = dict(net_arch=[16], features_extractor_kwargs=dict(features_dim=16))
