@@ -335,7 +335,9 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             wall = time.perf_counter() - start
             eval_mean, eval_std = evaluate(model, manager, spec)
             if spec.stochastic_eval:
-                record["eval_stochastic_mean"], record["eval_stochastic_std"] = evaluate(model, manager, spec, deterministic=False)
+                record["eval_stochastic_mean"], record["eval_stochastic_std"] = evaluate(
+                    model, manager, spec, deterministic=False
+                )
         record.update(
             device=str(model.device),
             timesteps=int(model.num_timesteps),
