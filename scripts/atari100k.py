@@ -12,6 +12,10 @@ bootstrap confidence intervals (runs resampled within each game), as rliable rep
 
     python scripts/atari100k.py runs/atari100k/runs.jsonl            # the table, from the benchmark's JSONL
 
+The protocol's score is the greedy one (``eval_mean``: the most probable action). Runs made with ``--stochastic-eval``
+also carry ``eval_stochastic_mean`` (actions sampled from the policy, as the RL Zoo evaluates Atari policies); where
+some algorithm has it on every game, the report adds a second table from it.
+
 Notation: ``scores`` is ``(n_runs, n_games)``, one row per seed, in the order of :data:`GAMES`.
 """
 
@@ -100,23 +104,54 @@ def bootstrap_ci(
     return float(low), float(high)
 
 
-def score_matrix(records: list[dict], algo: str, games: tuple[str, ...] = GAMES) -> np.ndarray:
+#: the records' score keys: the protocol's greedy evaluation, and the sampled-action one of ``--stochastic-eval``
+SCORE_KEYS = ("eval_mean", "eval_stochastic_mean")
+
+
+def score_matrix(records: list[dict], algo: str, games: tuple[str, ...] = GAMES, key: str = "eval_mean") -> np.ndarray:
     """
     :param records: the benchmark's run records (``env``, ``algo``, ``seed``, ``eval_mean``)
     :param algo: whose runs
     :param games: the games (columns), in this order
+    :param key: which score of the records, one of :data:`SCORE_KEYS` (records without it are left out)
     :return: human-normalised scores ``(n_seeds, n_games)``, seeds present for every game only
     """
+    if key not in SCORE_KEYS:
+        raise ValueError(f"key must be one of {SCORE_KEYS}, got {key!r}")
     by_game: dict[str, dict[int, float]] = {game: {} for game in games}
     for record in records:
-        if record.get("algo") == algo and "error" not in record:
+        if record.get("algo") == algo and "error" not in record and key in record:
             game = game_of(record["env"])
             if game in by_game:
-                by_game[game][int(record["seed"])] = float(human_normalized(record["eval_mean"], game))
+                by_game[game][int(record["seed"])] = float(human_normalized(record[key], game))
     seeds = sorted(set.intersection(*(set(runs) for runs in by_game.values())))
     if not seeds:
-        raise ValueError(f"no seed of {algo!r} was run on every game of {games}")
+        raise ValueError(f"no seed of {algo!r} has {key!r} on every game of {games}")
     return np.array([[by_game[game][seed] for game in games] for seed in seeds])
+
+
+def _aggregate_rows(scores: np.ndarray) -> list[str]:
+    """The per-game means and the aggregates with their 95% CIs of a ``(n_runs, n_games)`` score matrix."""
+    cells = [f"{value:.3f}" for value in scores.mean(axis=0)]
+    for statistic in AGGREGATES.values():
+        low, high = bootstrap_ci(scores, statistic)
+        cells.append(f"{statistic(scores):.3f} [{low:.3f}, {high:.3f}]")
+    return cells
+
+
+def _sampled_table(records: list[dict], algos: list[str], games: tuple[str, ...], header: str) -> list[str]:
+    """The sampled-action table: one row per algorithm with ``eval_stochastic_mean`` on every game ([] if none)."""
+    rows = []
+    for algo in algos:
+        try:
+            scores = score_matrix(records, algo, games, key="eval_stochastic_mean")
+        except ValueError:  # not evaluated with sampled actions on every game
+            continue
+        rows.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(_aggregate_rows(scores)) + " |")
+    if not rows:
+        return []
+    title = "With actions sampled from the policy (`--stochastic-eval`; seeds with it on every game):"
+    return ["", title, "", header, "|---" * (len(games) + 5) + "|", *rows]
 
 
 def report(records: list[dict]) -> str:
@@ -124,18 +159,15 @@ def report(records: list[dict]) -> str:
     records = [r for r in records if "error" not in r]
     algos = list(dict.fromkeys(r["algo"] for r in records))
     games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
-    lines = ["| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |", "|---" * (len(games) + 5) + "|"]
+    header_row = "| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |"
+    lines = [header_row, "|---" * (len(games) + 5) + "|"]
     for algo in algos:
         scores = score_matrix(records, algo, games)
-        cells = [f"{value:.3f}" for value in scores.mean(axis=0)]
-        for statistic in AGGREGATES.values():
-            low, high = bootstrap_ci(scores, statistic)
-            cells.append(f"{statistic(scores):.3f} [{low:.3f}, {high:.3f}]")
-        lines.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(cells) + " |")
+        lines.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(_aggregate_rows(scores)) + " |")
     for name, per_game in REFERENCES.items():
-        values = np.array([[per_game[game] for game in games]])
+        published = np.array([[per_game[game] for game in games]])  # (1, n_games)
         cells = [f"{per_game[game]:.2f}" for game in games]
-        cells += [f"{statistic(values):.3f}" for statistic in AGGREGATES.values()]
+        cells += [f"{statistic(published):.3f}" for statistic in AGGREGATES.values()]
         lines.append(f"| {name} (published) | - | " + " | ".join(cells) + " |")
     raw = ["", "Raw scores (mean over seeds):", "", "| algo | " + " | ".join(games) + " |", "|---" * (len(games) + 1) + "|"]
     for algo in algos:
@@ -148,7 +180,8 @@ def report(records: list[dict]) -> str:
         raw.append(f"| {algo} | " + " | ".join(means) + " |")
     header = "Human-normalised scores (mean over seeds per game; aggregates with 95% stratified bootstrap CIs)"
     header += ":" if games == GAMES else f", over {len(games)} of the {len(GAMES)} games only:"
-    return "\n".join([header, "", *lines, *raw]) + "\n"
+    sampled = _sampled_table(records, algos, games, header_row)
+    return "\n".join([header, "", *lines, *raw, *sampled]) + "\n"
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -61,3 +61,30 @@ def test_report_from_benchmark_records() -> None:
     assert "| acer | 2 |" in text and "OTRainbow (published)" in text and "Raw scores" in text
     with pytest.raises(ValueError, match="dqn"):
         atari100k.score_matrix(records, "dqn")
+
+
+def test_report_adds_the_sampled_action_table_where_every_game_has_it() -> None:
+    """
+    ACER's seed 0 carries sampled-action scores on every game (human level on Pong, random play elsewhere), its seed 1
+    and PPO do not: the sampled table has one ACER row, by hand 1 / 0 / 0 / 0 / 0, mean 0.2, median 0, IQM 0 (the
+    middle three of 0, 0, 0, 0, 1), and no PPO row. Without such records there is no second table.
+    """
+    records = []
+    for game in atari100k.GAMES:
+        env = f"{game}NoFrameskip-v4"
+        sampled = atari100k.HUMAN_SCORES[game] if game == "Pong" else atari100k.RANDOM_SCORES[game]
+        records.append({"env": env, "algo": "acer", "seed": 0, "eval_mean": 0.0, "eval_stochastic_mean": sampled})
+        records.append({"env": env, "algo": "acer", "seed": 1, "eval_mean": 0.0})
+        records.append({"env": env, "algo": "ppo", "seed": 0, "eval_mean": 0.0})
+    text = atari100k.report(records)
+    sampled_part = text.split("With actions sampled from the policy")[1]
+    expected = (
+        "| acer | 1 | 1.000 | 0.000 | 0.000 | 0.000 | 0.000 "
+        "| 0.200 [0.200, 0.200] | 0.000 [0.000, 0.000] | 0.000 [0.000, 0.000] |"
+    )
+    assert expected in sampled_part and "| ppo |" not in sampled_part
+    assert "| acer | 2 |" in text.split("With actions sampled")[0]  # the greedy table keeps both seeds
+    greedy_only = [{k: v for k, v in r.items() if k != "eval_stochastic_mean"} for r in records]
+    assert "With actions sampled" not in atari100k.report(greedy_only)
+    with pytest.raises(ValueError, match="eval_min"):
+        atari100k.score_matrix(records, "acer", key="eval_min")
