@@ -152,6 +152,7 @@ HalfCheetah-v5:
 # untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
 # normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
 # final eval 2581 (seed 0), 1765 (seed 1) and 1613 (seed 2); PPO with the zoo Hopper-v4 settings 1015, 1004 and 538, SAC 3231 (seed 0).
+# A fixed std of 0.3 (learn_std=False, log_std_init=-1.2) instead of the learned std scored 294 (seed 0).
 Hopper-v5:
   <<: *mujoco-defaults
   normalize: true
@@ -165,11 +166,12 @@ Walker2d-v5:
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
-# Tuned lightly (four settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
+# Tuned lightly (five settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
 # log_std_init=-1.0) with a third of their learning rate. scripts/benchmark.py protocol, 300k steps: final eval 1766
 # (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365, training returns still rising at the end; PPO with the zoo
 # Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the training return peaked at 967 (58k steps) and collapsed below 150;
-# a fixed std of 0.3 ended at 377, ent_coef 0 at 196.
+# a fixed std of 0.3 ended at 377, ent_coef 0 at 196; without the trust region (trust_region: false) 1315 (seed 0, 1766
+# with it).
 Ant-v5:
   <<: *mujoco-defaults
   normalize: true
