@@ -130,6 +130,32 @@ def score_matrix(records: list[dict], algo: str, games: tuple[str, ...] = GAMES,
     return np.array([[by_game[game][seed] for game in games] for seed in seeds])
 
 
+def _separator(n_columns: int) -> str:
+    """The markdown line under a table header of ``n_columns`` columns."""
+    return "|---" * n_columns + "|"
+
+
+def _every_seed_table(records: list[dict], algos: list[str], games: tuple[str, ...]) -> list[str]:
+    """
+    Raw and human-normalised scores per game over every seed run (seeds may differ between games, so no CI), and the
+    mean of the games' human-normalised scores where every game was run.
+    """
+    lines = ["", "Over every seed run (mean over seeds; seeds in brackets):", ""]
+    lines += ["| algo | score | " + " | ".join(games) + " | mean of the games |", _separator(len(games) + 3)]
+    for algo in algos:
+        raw_cells, normalised = [], []
+        for game in games:
+            values = [r["eval_mean"] for r in records if r["algo"] == algo and game_of(r["env"]) == game]
+            raw_cells.append(f"{np.mean(values):.1f} ({len(values)})" if values else "-")
+            normalised.append(float(human_normalized(np.mean(values), game)) if values else None)
+        known = [value for value in normalised if value is not None]
+        mean = f"{np.mean(known):.3f}" if len(known) == len(games) else "-"
+        lines.append(f"| {algo} | raw | " + " | ".join(raw_cells) + " | |")
+        cells = [f"{value:.3f}" if value is not None else "-" for value in normalised]
+        lines.append(f"| {algo} | human-normalised | " + " | ".join(cells) + f" | {mean} |")
+    return lines
+
+
 def _aggregate_rows(scores: np.ndarray) -> list[str]:
     """The per-game means and the aggregates with their 95% CIs of a ``(n_runs, n_games)`` score matrix."""
     cells = [f"{value:.3f}" for value in scores.mean(axis=0)]
@@ -151,7 +177,7 @@ def _sampled_table(records: list[dict], algos: list[str], games: tuple[str, ...]
     if not rows:
         return []
     title = "With actions sampled from the policy (`--stochastic-eval`; seeds with it on every game):"
-    return ["", title, "", header, "|---" * (len(games) + 5) + "|", *rows]
+    return ["", title, "", header, _separator(len(games) + 5), *rows]
 
 
 def report(records: list[dict]) -> str:
@@ -160,7 +186,7 @@ def report(records: list[dict]) -> str:
     algos = list(dict.fromkeys(r["algo"] for r in records))
     games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
     header_row = "| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |"
-    lines = [header_row, "|---" * (len(games) + 5) + "|"]
+    lines = [header_row, _separator(len(games) + 5)]
     for algo in algos:
         scores = score_matrix(records, algo, games)
         lines.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(_aggregate_rows(scores)) + " |")
@@ -169,15 +195,7 @@ def report(records: list[dict]) -> str:
         cells = [f"{per_game[game]:.2f}" for game in games]
         cells += [f"{statistic(published):.3f}" for statistic in AGGREGATES.values()]
         lines.append(f"| {name} (published) | - | " + " | ".join(cells) + " |")
-    raw = ["", "Raw scores (mean over seeds):", "", "| algo | " + " | ".join(games) + " |", "|---" * (len(games) + 1) + "|"]
-    for algo in algos:
-        means = []
-        for game in games:
-            values = [
-                r["eval_mean"] for r in records if r.get("algo") == algo and game_of(r["env"]) == game and "error" not in r
-            ]
-            means.append(f"{np.mean(values):.1f}" if values else "-")
-        raw.append(f"| {algo} | " + " | ".join(means) + " |")
+    raw = _every_seed_table(records, algos, games)
     header = "Human-normalised scores (mean over seeds per game; aggregates with 95% stratified bootstrap CIs)"
     header += ":" if games == GAMES else f", over {len(games)} of the {len(GAMES)} games only:"
     sampled = _sampled_table(records, algos, games, header_row)

@@ -58,7 +58,11 @@ def test_report_from_benchmark_records() -> None:
     assert scores.shape == (2, 5)  # seed 2 left out
     np.testing.assert_allclose(scores[1], [atari100k.human_normalized(atari100k.HUMAN_SCORES[g], g) for g in atari100k.GAMES])
     text = atari100k.report(records)
-    assert "| acer | 2 |" in text and "OTRainbow (published)" in text and "Raw scores" in text
+    assert "| acer | 2 |" in text and "OTRainbow (published)" in text
+    # over every seed run, seed 2 counts on Pong: raw (0 + 14.6 + 0) / 3 = 4.87, normalised (4.87 + 20.7) / 35.3 = 0.724;
+    # every other game (0 + human) / 2, e.g. Breakout (15.25 - 1.7) / 28.8 = 0.470; the mean of the five 0.532
+    assert "| acer | raw | 4.9 (3) |" in text
+    assert "| acer | human-normalised | 0.724 | 0.470 | 0.496 | 0.477 | 0.494 | 0.532 |" in text
     with pytest.raises(ValueError, match="dqn"):
         atari100k.score_matrix(records, "dqn")
 
