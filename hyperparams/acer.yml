@@ -132,6 +132,7 @@ LunarLanderContinuous-v3:
 # trust region: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). A
 # 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
 # docs/benchmarks/README.md) found no better setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k.
+# With normalize: true (otherwise this entry) seed 0 scored 2870, against 6297 with raw rewards.
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
