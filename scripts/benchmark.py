@@ -606,14 +606,21 @@ def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Pa
 # ---------------------------------------------------------------------- throughput
 
 
-def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str = "CartPole-v1") -> dict[str, Any]:
+def throughput_model(algo: str, env_id: str, seed: int, device: str) -> BaseAlgorithm:
     """
-    Wall time, env steps/s (per wall-clock second and per second of this process's CPU time, which other jobs on a
-    shared machine disturb far less) and updates of one fresh model's ``learn()`` (construction not timed). An ALE game runs
-    with SB3's ``AtariWrapper``, 4 stacked frames and ``CnnPolicy``; PPO (Atari only) with the zoo's Atari rollout
-    and epochs (``n_steps=128``, 4 epochs of batch 256).
+    A fresh model with the throughput settings: 8 envs; ACER ``n_steps=20``, ``replay_ratio=4``, ``replay_start=0``;
+    A2C ``n_steps=20``. An ALE game runs with SB3's ``AtariWrapper``, 4 stacked frames and ``CnnPolicy``; PPO (Atari
+    only) with the zoo's Atari rollout and epochs (``n_steps=128``, 4 epochs of batch 256).
+
+    :param algo: ``acer``, ``a2c`` or ``ppo``
+    :param env_id: Gymnasium id
+    :param seed: seed of the envs and the model
+    :param device: torch device
+    :return: the model
     """
     env: VecEnv
+    if algo not in ("acer", "a2c", "ppo"):
+        raise ValueError(f"throughput runs ACER, A2C and PPO, got algo={algo!r}")
     if is_atari(env_id):
         env = VecFrameStack(make_atari_env(env_id, n_envs=8, seed=seed), n_stack=4)
         policy = "CnnPolicy"
@@ -625,6 +632,16 @@ def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str 
         model = PPO(policy, env, n_steps=128, n_epochs=4, batch_size=256, seed=seed, device=device)
     else:
         model = A2C(policy, env, n_steps=20, seed=seed, device=device)
+    return model
+
+
+def _steps_per_s(algo: str, timesteps: int, seed: int, device: str, env_id: str = "CartPole-v1") -> dict[str, Any]:
+    """
+    Wall time, env steps/s (per wall-clock second and per second of this process's CPU time, which other jobs on a
+    shared machine disturb far less) and updates of one fresh :func:`throughput_model`'s ``learn()`` (construction
+    not timed).
+    """
+    model = throughput_model(algo, env_id, seed, device)
     start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(timesteps)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start

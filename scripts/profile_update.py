@@ -1,7 +1,8 @@
 """
 Where ACER's training time goes: torch's profiler over ``learn()`` with the throughput settings of
-``scripts/benchmark.py --throughput`` (8 envs, ``n_steps`` 20, ``replay_ratio`` 4, ``replay_start`` 0, one torch
-thread), as a table of the operators that take the most CPU time, each split by its input shapes.
+``scripts/benchmark.py --throughput`` (``benchmark.throughput_model``: 8 envs, ``n_steps`` 20, ``replay_ratio`` 4,
+``replay_start`` 0; one torch thread), as a table of the operators that take the most CPU time, each split by its
+input shapes.
 
     python scripts/profile_update.py --env Pendulum-v1 --timesteps 4000
     python scripts/profile_update.py --env CartPole-v1 --rows 20
@@ -12,13 +13,15 @@ The first ``--warmup`` steps run before the profiler starts, so that the replay 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 from typing import NamedTuple
 
 import torch as th
-from stable_baselines3.common.env_util import make_vec_env
 from torch.profiler import ProfilerActivity, profile
 
-from sb3_acer import ACER
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchmark import throughput_model
 
 
 class OperatorTime(NamedTuple):
@@ -35,7 +38,7 @@ def profile_learn(env_id: str, timesteps: int, warmup: int, seed: int = 0) -> li
     """
     Profile ``learn(timesteps)`` of an ACER model with the throughput settings, after ``warmup`` steps.
 
-    :param env_id: Gymnasium id of a Discrete or Box env
+    :param env_id: Gymnasium id of a Discrete or Box env, or an ALE game (``CnnPolicy``)
     :param timesteps: steps profiled
     :param warmup: steps before the profiler starts
     :param seed: seed of the envs and the model
@@ -44,8 +47,7 @@ def profile_learn(env_id: str, timesteps: int, warmup: int, seed: int = 0) -> li
     if timesteps <= 0 or warmup < 0:
         raise ValueError(f"timesteps must be positive and warmup at least 0, got timesteps={timesteps}, warmup={warmup}")
     th.set_num_threads(1)
-    env = make_vec_env(env_id, n_envs=8, seed=seed)
-    model = ACER("MlpPolicy", env, n_steps=20, replay_ratio=4.0, replay_start=0, seed=seed, device="cpu")
+    model = throughput_model("acer", env_id, seed, device="cpu")
     if warmup:
         model.learn(warmup)
     with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
@@ -53,9 +55,8 @@ def profile_learn(env_id: str, timesteps: int, warmup: int, seed: int = 0) -> li
     events = prof.key_averages(group_by_input_shape=True)
     total = sum(event.self_cpu_time_total for event in events) or 1.0
     rows = [
-        OperatorTime(event.key, str(event.input_shapes), event.count, event.self_cpu_time_total / 1e3, share)
-        for event in events
-        for share in [event.self_cpu_time_total / total]
+        OperatorTime(e.key, str(e.input_shapes), e.count, e.self_cpu_time_total / 1e3, e.self_cpu_time_total / total)
+        for e in events
     ]
     return sorted(rows, key=lambda row: -row.self_cpu_ms)
 

@@ -39,3 +39,8 @@ def test_profile_of_a_short_learn_covers_the_update() -> None:
 def test_profile_rejects_bad_budgets(timesteps: int, warmup: int) -> None:
     with pytest.raises(ValueError, match=f"timesteps={timesteps}, warmup={warmup}"):
         profile_update.profile_learn("Pendulum-v1", timesteps=timesteps, warmup=warmup)
+
+
+def test_throughput_model_rejects_other_algorithms() -> None:
+    with pytest.raises(ValueError, match="algo='dqn'"):
+        profile_update.throughput_model("dqn", "CartPole-v1", seed=0, device="cpu")
