@@ -26,16 +26,24 @@ bootstrap CIs in ``atari100k.md``)::
 Tables and plots again from runs already made (say seeds run on different machines), without training::
 
     python scripts/benchmark.py --envs HalfCheetah-v5 --algos acer ppo --from-jsonl seed0/runs.jsonl seed1/runs.jsonl
+
+Trained models kept (``--save-models DIR``, without their replay buffers) and evaluated again later, for example with
+more episodes or with actions sampled from the policy, on the evaluation env of their run::
+
+    python scripts/benchmark.py --protocol atari100k --envs PongNoFrameskip-v4 --algos acer --seeds 0 --save-models runs/models
+    python scripts/benchmark.py --evaluate-models runs/models/PongNoFrameskip-v4_acer_seed0 --stochastic-eval --out runs/reeval
 """
 
 import argparse
 import contextlib
 import copy
+import dataclasses
 import importlib.util
 import io
 import json
 import multiprocessing as mp
 import os
+import pickle
 import resource
 import shlex
 import sys
@@ -61,7 +69,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_atari_env, make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, unwrap_vec_normalize
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize, unwrap_vec_normalize
 from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,6 +117,7 @@ class RunSpec:
     env_kwargs: str | None = None  # the zoo's --env-kwargs (and --eval-env-kwargs), e.g. "max_num_frames_per_episode:108000"
     peer_yml: str | None = None  # a peer's hyperparameter file in place of the installed zoo's (--peer-yml)
     stochastic_eval: bool = False  # also evaluate with actions sampled from the policy (--stochastic-eval)
+    save_dir: str | None = None  # keep the trained model under this folder (--save-models)
 
 
 # ---------------------------------------------------------------------- hyperparameters
@@ -297,19 +306,24 @@ def steps_to_threshold(steps: list[int], returns: list[float], threshold: float 
 
 
 def evaluate(
-    model: BaseAlgorithm, manager: ExperimentManager, spec: RunSpec, deterministic: bool = True
+    model: BaseAlgorithm,
+    manager: ExperimentManager,
+    spec: RunSpec,
+    deterministic: bool = True,
+    train_norm: VecNormalize | None = None,
 ) -> tuple[float, float]:
     """
     Evaluation on a separate env made by the zoo (its wrappers; ``VecNormalize`` frozen, with the observation
     statistics of training), seeded with the run's seed + ``EVAL_SEED_OFFSET``.
 
     :param deterministic: act with the policy's mode (the greedy action), else sample from the policy
+    :param train_norm: the training envs' ``VecNormalize`` (default: the model's)
     :return: the mean and std of the episode returns
     """
     with contextlib.redirect_stdout(io.StringIO()):
         eval_env = manager.create_envs(1, eval_env=True)
     eval_env.seed(spec.seed + EVAL_SEED_OFFSET)
-    train_norm = model.get_vec_normalize_env()
+    train_norm = train_norm or model.get_vec_normalize_env()
     eval_norm = unwrap_vec_normalize(eval_env)
     if train_norm is not None and eval_norm is not None:
         eval_norm.obs_rms = copy.deepcopy(train_norm.obs_rms)
@@ -356,8 +370,78 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             curve_returns=[round(r, 4) for r in curve.returns],
             train_diagnostics=summarise_diagnostics(diagnostics.values),
         )
+        if spec.save_dir is not None:
+            record["model_dir"] = str(save_model(model, spec))
     except Exception as error:  # a failed run must not stop the others
         record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=3)}"
+    return record
+
+
+def save_model(model: BaseAlgorithm, spec: RunSpec) -> Path:
+    """
+    Keep a trained run for later evaluations (:func:`evaluate_saved`): ``model.zip`` (SB3's ``save``, without the
+    replay buffer), ``vecnormalize.pkl`` where the envs were normalised, the hyperparameter file the run read (a
+    peer's from the installed zoo is not copied) and ``spec.json``, the run pointing at that copy.
+
+    :param model: the trained model
+    :param spec: its run
+    :return: the folder, ``<save_dir>/<env>_<algo>_seed<seed>``
+    """
+    assert spec.save_dir is not None
+    folder = Path(spec.save_dir) / f"{spec.env_id}_{spec.algo}_seed{spec.seed}"
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(folder / "model.zip")
+    norm = model.get_vec_normalize_env()
+    if norm is not None:
+        norm.save(str(folder / "vecnormalize.pkl"))
+    kept = dataclasses.replace(spec, save_dir=None)
+    if spec.algo == "acer":
+        kept.acer_yml = _copy_text(Path(spec.acer_yml), folder / "acer.yml")
+    elif spec.peer_yml is not None:
+        kept.peer_yml = _copy_text(Path(spec.peer_yml), folder / f"{spec.algo}.yml")
+    (folder / "spec.json").write_text(json.dumps(dataclasses.asdict(kept), indent=2) + "\n")
+    return folder
+
+
+def _copy_text(source: Path, target: Path) -> str:
+    """:return: ``target``, now a copy of ``source``"""
+    target.write_text(source.read_text())
+    return str(target)
+
+
+def evaluate_saved(folder: Path, eval_episodes: int | None, stochastic_eval: bool, device: str) -> dict[str, Any]:
+    """
+    Evaluate a model kept by ``--save-models`` again, on the evaluation env of its run (:func:`evaluate`: the same
+    wrappers, the run's seed + ``EVAL_SEED_OFFSET``, ``VecNormalize`` statistics of training).
+
+    :param folder: the model's folder (:func:`save_model`)
+    :param eval_episodes: episodes (None: the run's own number)
+    :param stochastic_eval: also evaluate with actions sampled from the policy
+    :param device: torch device of the loaded model
+    :return: a record: env, algo, seed, ``eval_episodes``, ``eval_mean`` / ``eval_std`` (greedy) and, with
+        ``stochastic_eval``, ``eval_stochastic_mean`` / ``eval_stochastic_std``
+    """
+    spec_path = folder / "spec.json"
+    if not spec_path.is_file():
+        raise ValueError(f"{str(folder)!r} has no spec.json: not a folder written by --save-models")
+    spec = RunSpec(**json.loads(spec_path.read_text()))
+    spec = dataclasses.replace(spec, eval_episodes=eval_episodes or spec.eval_episodes, device=device)
+    th.set_num_threads(1)
+    model = (ACER if spec.algo == "acer" else ALGOS[spec.algo]).load(folder / "model.zip", device=device)
+    norm_path = folder / "vecnormalize.pkl"
+    train_norm: VecNormalize | None = None
+    if norm_path.is_file():  # only its statistics are used: no venv to attach
+        with norm_path.open("rb") as file:
+            train_norm = pickle.load(file)
+    record: dict[str, Any] = {"env": spec.env_id, "algo": spec.algo, "seed": spec.seed, "model_dir": str(folder)}
+    record["eval_episodes"] = spec.eval_episodes
+    with tempfile.TemporaryDirectory(prefix="benchmark-eval-") as log_folder:
+        manager, _, _ = build(spec, Path(log_folder))
+        record["eval_mean"], record["eval_std"] = evaluate(model, manager, spec, train_norm=train_norm)
+        if stochastic_eval:
+            record["eval_stochastic_mean"], record["eval_stochastic_std"] = evaluate(
+                model, manager, spec, deterministic=False, train_norm=train_norm
+            )
     return record
 
 
@@ -408,6 +492,7 @@ def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
                     env_kwargs,
                     peer_yml,
                     args.stochastic_eval,
+                    None if args.save_models is None else str(args.save_models),
                 )
                 for seed in args.seeds
             ]
@@ -759,6 +844,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "(recorded as eval_stochastic_mean / eval_stochastic_std; the scores stay the deterministic ones)",
     )
     parser.add_argument(
+        "--save-models",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="keep each trained model (without its replay buffer) in DIR/<env>_<algo>_seed<seed>/, for --evaluate-models",
+    )
+    parser.add_argument(
+        "--evaluate-models",
+        nargs="+",
+        type=Path,
+        default=[],
+        metavar="MODEL_DIR",
+        help="no training: evaluate models kept by --save-models again (--eval-episodes, --stochastic-eval), "
+        "writing evaluations.jsonl",
+    )
+    parser.add_argument(
         "--protocol",
         choices=["atari100k"],
         default=None,
@@ -793,6 +894,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     for path in args.from_jsonl:
         if not path.is_file():
             parser.error(f"--from-jsonl: no such file {str(path)!r}")
+    for path in args.evaluate_models:
+        if not (path / "spec.json").is_file():
+            parser.error(f"--evaluate-models: {str(path)!r} is not a folder written by --save-models (no spec.json)")
+    args.requested_eval_episodes = args.eval_episodes  # --evaluate-models: None plays each run's own number
     args.peer_yml = dict(_parse_peer_yml(text, parser) for text in args.peer_yml)
     args.env_kwargs = None
     if args.protocol == "atari100k":
@@ -851,6 +956,14 @@ def main(argv: list[str] | None = None) -> None:
                 else ""
             )
         )
+        return
+    if args.evaluate_models:
+        with (args.out / "evaluations.jsonl").open("w") as sink:
+            for folder in args.evaluate_models:
+                record = evaluate_saved(folder, args.requested_eval_episodes, args.stochastic_eval, args.device)
+                sink.write(json.dumps(record) + "\n")
+                print(json.dumps(record))
+        print(f"wrote {args.out / 'evaluations.jsonl'}")
         return
     if args.from_jsonl:
         records = load_records(args)

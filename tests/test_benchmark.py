@@ -77,8 +77,9 @@ def _zoo_model(algo: str, env_id: str, conf_file: Path | None, seed: int, n_time
         device="cpu",
         config=None if conf_file is None else str(conf_file),
     )
-    model, _ = manager.setup_experiment()
-    return model
+    result = manager.setup_experiment()
+    assert result is not None  # not tuning
+    return result[0]
 
 
 # an entry with a schedule string, an expression string, VecNormalize from a dict expression and a wrapper
@@ -332,3 +333,39 @@ def test_env_table_without_threshold(benchmark: ModuleType) -> None:
     assert "| 300 (2/2) |" in benchmark.env_table("Walker2d-v5", reached, ["acer"])
     reached[1]["steps_to_threshold"] = None
     assert "| not reached (1/2) |" in benchmark.env_table("Walker2d-v5", reached, ["acer"])
+
+
+@pytest.mark.parametrize("algo", ["acer", "a2c"])
+def test_saved_models_evaluate_as_they_did(benchmark: ModuleType, tmp_path: Path, algo: str) -> None:
+    """--save-models keeps what the evaluation needs: the same greedy episodes again, VecNormalize statistics included."""
+    acer_yml = tmp_path / "acer.yml"
+    acer_yml.write_text(SCHEDULED_ACER_YML.replace("1e4", "6e2"))  # normalised observations, a wrapper
+    spec = benchmark.RunSpec(
+        "Pendulum-v1", algo, 1, 600, None, 2, "cpu", str(acer_yml), stochastic_eval=True, save_dir=str(tmp_path / "models")
+    )
+    record = benchmark.run_one(spec)
+    assert "error" not in record, record["error"]
+    folder = Path(record["model_dir"])
+    assert folder == tmp_path / "models" / f"Pendulum-v1_{algo}_seed1"
+    assert (folder / "model.zip").is_file() and (folder / "vecnormalize.pkl").is_file()
+    acer_yml.unlink()  # the folder carries its own copy of ACER's hyperparameters
+    again = benchmark.evaluate_saved(folder, None, stochastic_eval=True, device="cpu")
+    assert again["eval_episodes"] == 2 and (again["env"], again["algo"], again["seed"]) == ("Pendulum-v1", algo, 1)
+    assert again["eval_mean"] == pytest.approx(record["eval_mean"], rel=1e-6)
+    assert again["eval_std"] == pytest.approx(record["eval_std"], rel=1e-6)
+    assert np.isfinite(again["eval_stochastic_mean"]) and again["eval_stochastic_std"] >= 0.0
+    # without the training statistics the normalised observations differ, and so do the episodes
+    (folder / "vecnormalize.pkl").unlink()
+    assert benchmark.evaluate_saved(folder, 1, stochastic_eval=False, device="cpu")["eval_mean"] != pytest.approx(
+        record["eval_mean"], rel=1e-3
+    )
+
+
+def test_evaluate_models_refuses_other_folders(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, str(SCRIPT), "--evaluate-models", str(tmp_path), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode != 0 and str(tmp_path) in result.stderr
+    assert "is not a folder written by --save-models" in result.stderr
