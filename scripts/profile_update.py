@@ -1,6 +1,6 @@
 """
 Where ACER's training time goes: torch's profiler over ``learn()`` with the throughput settings of
-``scripts/benchmark.py --throughput`` (``benchmark.throughput_model``: 8 envs, ``n_steps`` 20, ``replay_ratio`` 4,
+``scripts/benchmark.py --throughput`` (``benchmark_throughput.throughput_model``: 8 envs, ``n_steps`` 20, ``replay_ratio`` 4,
 ``replay_start`` 0; one torch thread), as a table of the operators that take the most CPU time, each split by its
 input shapes.
 
@@ -21,7 +21,7 @@ import torch as th
 from torch.profiler import ProfilerActivity, profile
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from benchmark import throughput_model
+from benchmark_throughput import throughput_model
 
 
 class OperatorTime(NamedTuple):

@@ -39,14 +39,25 @@ CartPole-v1:
 """
 
 
-@pytest.fixture(scope="module")
-def benchmark() -> ModuleType:
-    """``scripts/benchmark.py`` imported as a module."""
-    spec = importlib.util.spec_from_file_location("benchmark", SCRIPT)
+def _script_module(name: str) -> ModuleType:
+    """``scripts/<name>.py`` imported as a module."""
+    spec = importlib.util.spec_from_file_location(name, SCRIPT.parent / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="module")
+def benchmark() -> ModuleType:
+    """``scripts/benchmark.py`` imported as a module."""
+    return _script_module("benchmark")
+
+
+@pytest.fixture(scope="module")
+def benchmark_report() -> ModuleType:
+    """``scripts/benchmark_report.py``, the tables and plots of ``scripts/benchmark.py``."""
+    return _script_module("benchmark_report")
 
 
 def _wrappers(env: Any) -> list[str]:
@@ -319,20 +330,20 @@ def _table_record(algo: str, seed: int, eval_mean: float, threshold: float | Non
     }  # fmt: skip
 
 
-def test_env_table_without_threshold(benchmark: ModuleType) -> None:
+def test_env_table_without_threshold(benchmark_report: ModuleType) -> None:
     """An env with no return threshold has no steps-to-threshold figures (and no "None" in the table)."""
     runs = [_table_record("acer", 0, 3.0, None, None), _table_record("acer", 1, 1.0, None, None)]
     runs.append(_table_record("ppo", 0, 1.0, None, None))
-    table = benchmark.env_table("Walker2d-v5", runs, ["acer", "ppo"])
+    table = benchmark_report.env_table("Walker2d-v5", runs, ["acer", "ppo"])
     assert "None" not in table and "### Walker2d-v5 (1,000 steps, no threshold, device cpu)" in table
     # mean ± population std over seeds (2.0 ± 1.0), steps to threshold "-", ratio of steps "-", of steps/s 1.00
     assert "| acer | 2 | 2.0 ± 1.0 | 2.0 | - | 10.0 | 100 | 400 | - | - |" in table
     assert "| ppo | 1 | 1.0 ± 0.0 | 1.0 | - | 10.0 | 100 | 400 | - | 1.00 |" in table
     # with a threshold: the median over seeds and the seeds that reached it (one seed never did: infinite median)
     reached = [_table_record("acer", 0, 3.0, 5.0, 200), _table_record("acer", 1, 1.0, 5.0, 400)]
-    assert "| 300 (2/2) |" in benchmark.env_table("Walker2d-v5", reached, ["acer"])
+    assert "| 300 (2/2) |" in benchmark_report.env_table("Walker2d-v5", reached, ["acer"])
     reached[1]["steps_to_threshold"] = None
-    assert "| not reached (1/2) |" in benchmark.env_table("Walker2d-v5", reached, ["acer"])
+    assert "| not reached (1/2) |" in benchmark_report.env_table("Walker2d-v5", reached, ["acer"])
 
 
 @pytest.mark.parametrize("algo", ["acer", "a2c"])
