@@ -397,6 +397,11 @@ def evaluate_saved(folder: Path, eval_episodes: int | None, stochastic_eval: boo
         raise ValueError(f"{str(folder)!r} has no spec.json: not a folder written by --save-models")
     spec = RunSpec(**json.loads(spec_path.read_text()))
     spec = dataclasses.replace(spec, eval_episodes=eval_episodes or spec.eval_episodes, device=device)
+    # the hyperparameter file kept beside the model (save_model), wherever the folder has been moved since
+    if spec.algo == "acer":
+        spec.acer_yml = str(folder / "acer.yml")
+    elif spec.peer_yml is not None:
+        spec.peer_yml = str(folder / f"{spec.algo}.yml")
     th.set_num_threads(1)
     model = (ACER if spec.algo == "acer" else ALGOS[spec.algo]).load(folder / "model.zip", device=device)
     norm_path = folder / "vecnormalize.pkl"

@@ -359,7 +359,8 @@ def test_saved_models_evaluate_as_they_did(benchmark: ModuleType, tmp_path: Path
     folder = Path(record["model_dir"])
     assert folder == tmp_path / "models" / f"Pendulum-v1_{algo}_seed1"
     assert (folder / "model.zip").is_file() and (folder / "vecnormalize.pkl").is_file()
-    acer_yml.unlink()  # the folder carries its own copy of ACER's hyperparameters
+    acer_yml.unlink()  # the folder carries its own copy of ACER's hyperparameters, and may be moved
+    folder = folder.rename(tmp_path / "moved")
     again = benchmark.evaluate_saved(folder, None, stochastic_eval=True, device="cpu")
     assert again["eval_episodes"] == 2 and (again["env"], again["algo"], again["seed"]) == ("Pendulum-v1", algo, 1)
     assert again["eval_mean"] == pytest.approx(record["eval_mean"], rel=1e-6)
