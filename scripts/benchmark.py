@@ -46,6 +46,7 @@ import os
 import pickle
 import resource
 import shlex
+import shutil
 import sys
 import tempfile
 import time
@@ -76,7 +77,7 @@ for folder in (ROOT, Path(__file__).resolve().parent):  # a checkout works witho
         sys.path.insert(0, str(folder))
 
 from benchmark_report import plot_env, report, steps_to_threshold  # noqa: E402
-from benchmark_throughput import is_atari, throughput  # noqa: E402
+from benchmark_throughput import throughput  # noqa: E402
 
 from sb3_acer import ACER  # noqa: E402
 from sb3_acer.zoo import experiment_manager  # noqa: E402
@@ -133,7 +134,7 @@ def _entry_key(algo: str, env_id: str, entries: dict[str, Any]) -> str | None:
     """The key of ``env_id``'s entry: itself, ``atari`` for an ALE game, a peer's ``-v4`` entry for a ``-v5`` env."""
     if env_id in entries:
         return env_id
-    if is_atari(env_id) and "atari" in entries:
+    if ExperimentManager.is_atari(env_id) and "atari" in entries:
         return "atari"
     previous = env_id[:-1] + str(int(env_id[-1]) - 1) if env_id[-2:] == "v5" else None
     if algo != "acer" and previous in entries:
@@ -351,8 +352,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
 def save_model(model: BaseAlgorithm, spec: RunSpec) -> Path:
     """
     Keep a trained run for later evaluations (:func:`evaluate_saved`): ``model.zip`` (SB3's ``save``, without the
-    replay buffer), ``vecnormalize.pkl`` where the envs were normalised, the hyperparameter file the run read (a
-    peer's from the installed zoo is not copied) and ``spec.json``, the run pointing at that copy.
+    replay buffer), ``vecnormalize.pkl`` where the envs were normalised, a copy of the hyperparameter file the run read
+    (``<algo>.yml``; a peer's from the installed zoo is not copied) and ``spec.json``, the run as it was given.
 
     :param model: the trained model
     :param spec: its run
@@ -365,19 +366,18 @@ def save_model(model: BaseAlgorithm, spec: RunSpec) -> Path:
     norm = model.get_vec_normalize_env()
     if norm is not None:
         norm.save(str(folder / "vecnormalize.pkl"))
-    kept = dataclasses.replace(spec, save_dir=None)
-    if spec.algo == "acer":
-        kept.acer_yml = _copy_text(Path(spec.acer_yml), folder / "acer.yml")
-    elif spec.peer_yml is not None:
-        kept.peer_yml = _copy_text(Path(spec.peer_yml), folder / f"{spec.algo}.yml")
-    (folder / "spec.json").write_text(json.dumps(dataclasses.asdict(kept), indent=2) + "\n")
+    own_file = spec.acer_yml if spec.algo == "acer" else spec.peer_yml
+    if own_file is not None:
+        shutil.copyfile(own_file, _kept_hyperparams(folder, spec.algo))
+    (folder / "spec.json").write_text(
+        json.dumps(dataclasses.asdict(dataclasses.replace(spec, save_dir=None)), indent=2) + "\n"
+    )
     return folder
 
 
-def _copy_text(source: Path, target: Path) -> str:
-    """:return: ``target``, now a copy of ``source``"""
-    target.write_text(source.read_text())
-    return str(target)
+def _kept_hyperparams(folder: Path, algo: str) -> Path:
+    """The copy of a kept run's hyperparameter file (ACER's ``--acer-yml``, a peer's ``--peer-yml``) in its folder."""
+    return folder / f"{algo}.yml"
 
 
 def evaluate_saved(folder: Path, eval_episodes: int | None, stochastic_eval: bool, device: str) -> dict[str, Any]:
@@ -396,12 +396,15 @@ def evaluate_saved(folder: Path, eval_episodes: int | None, stochastic_eval: boo
     if not spec_path.is_file():
         raise ValueError(f"{str(folder)!r} has no spec.json: not a folder written by --save-models")
     spec = RunSpec(**json.loads(spec_path.read_text()))
-    spec = dataclasses.replace(spec, eval_episodes=eval_episodes or spec.eval_episodes, device=device)
     # the hyperparameter file kept beside the model (save_model), wherever the folder has been moved since
-    if spec.algo == "acer":
-        spec.acer_yml = str(folder / "acer.yml")
-    elif spec.peer_yml is not None:
-        spec.peer_yml = str(folder / f"{spec.algo}.yml")
+    kept = str(_kept_hyperparams(folder, spec.algo))
+    spec = dataclasses.replace(
+        spec,
+        eval_episodes=eval_episodes or spec.eval_episodes,
+        device=device,
+        acer_yml=kept if spec.algo == "acer" else spec.acer_yml,
+        peer_yml=kept if spec.algo != "acer" and spec.peer_yml is not None else spec.peer_yml,
+    )
     th.set_num_threads(1)
     model = (ACER if spec.algo == "acer" else ALGOS[spec.algo]).load(folder / "model.zip", device=device)
     norm_path = folder / "vecnormalize.pkl"
@@ -454,7 +457,7 @@ def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
                 print(f"skip {env_id} {algo}: {reason}")
                 continue
             threshold = threshold_for(env_id, overrides)
-            env_kwargs = args.env_kwargs if is_atari(env_id) else None
+            env_kwargs = args.env_kwargs if ExperimentManager.is_atari(env_id) else None
             specs += [
                 RunSpec(
                     env_id,

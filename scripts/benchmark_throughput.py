@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
+from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_atari_env, make_vec_env
@@ -23,11 +23,6 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # a checkout works without installing the package
 
 from sb3_acer import ACER  # noqa: E402
-
-
-def is_atari(env_id: str) -> bool:
-    """Whether the env is an ALE game (it then uses the YAML's ``atari`` entry)."""
-    return "AtariEnv" in str(gym.spec(env_id).entry_point)
 
 
 def throughput_model(algo: str, env_id: str, seed: int, device: str) -> BaseAlgorithm:
@@ -45,7 +40,7 @@ def throughput_model(algo: str, env_id: str, seed: int, device: str) -> BaseAlgo
     env: VecEnv
     if algo not in ("acer", "a2c", "ppo"):
         raise ValueError(f"throughput runs ACER, A2C and PPO, got algo={algo!r}")
-    if is_atari(env_id):
+    if ExperimentManager.is_atari(env_id):
         env = VecFrameStack(make_atari_env(env_id, n_envs=8, seed=seed), n_stack=4)
         policy = "CnnPolicy"
     else:
@@ -90,7 +85,11 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
     th.set_num_threads(1)
     timesteps = int(args.timesteps or 50_000)
     env_id = args.envs[0] if args.envs else "CartPole-v1"
-    runs: dict[str, list[dict[str, Any]]] = {"a2c": [], "acer": [], **({"ppo": []} if is_atari(env_id) else {})}
+    runs: dict[str, list[dict[str, Any]]] = {
+        "a2c": [],
+        "acer": [],
+        **({"ppo": []} if ExperimentManager.is_atari(env_id) else {}),
+    }
     for repeat in range(args.repeats):
         for algo in runs:
             runs[algo].append(_steps_per_s(algo, timesteps, repeat, args.device, env_id))
