@@ -189,6 +189,7 @@ def test_nature_cnn_runs_channels_last_with_the_maths_of_the_standard_layout(tmp
         assert convs and all(c.weight.is_contiguous(memory_format=th.channels_last) for c in convs)
         assert not any(c.weight.is_contiguous() for c in convs)
 
+    policy.observation_space.seed(0)  # the same images every run
     obs = th.as_tensor(np.stack([policy.observation_space.sample() for _ in range(5)]))  # (5, 3, 36, 36) uint8
     assert policy._preprocess(obs).is_contiguous(memory_format=th.channels_last)
     reference = copy.deepcopy(policy.features_extractor).to(memory_format=th.contiguous_format)
@@ -201,7 +202,8 @@ def test_nature_cnn_runs_channels_last_with_the_maths_of_the_standard_layout(tmp
     expected.square().sum().backward()
     for param, ref in zip(policy.features_extractor.parameters(), reference.parameters(), strict=True):
         assert param.grad is not None and ref.grad is not None
-        th.testing.assert_close(param.grad, ref.grad, rtol=1e-4, atol=1e-6)
+        # float32 sums in another order: 1e-5 absolute (a wrong layout is off by the gradient's own size)
+        th.testing.assert_close(param.grad, ref.grad, rtol=1e-4, atol=1e-5)
     average = policy.average_policy.features_extractor
     average_reference = copy.deepcopy(average).to(memory_format=th.contiguous_format)
     th.testing.assert_close(policy.extract_features(obs, average), average_reference(standard), rtol=1e-5, atol=1e-5)
