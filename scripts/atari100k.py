@@ -187,8 +187,13 @@ def report(records: list[dict]) -> str:
     games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
     header_row = "| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |"
     lines = [header_row, _separator(len(games) + 5)]
+    partial = []  # algorithms with no seed run on every game: in the every-seed table only
     for algo in algos:
-        scores = score_matrix(records, algo, games)
+        try:
+            scores = score_matrix(records, algo, games)
+        except ValueError:
+            partial.append(algo)
+            continue
         lines.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(_aggregate_rows(scores)) + " |")
     for name, per_game in REFERENCES.items():
         published = np.array([[per_game[game] for game in games]])  # (1, n_games)
@@ -199,6 +204,8 @@ def report(records: list[dict]) -> str:
     header = "Human-normalised scores (mean over seeds per game; aggregates with 95% stratified bootstrap CIs)"
     header += ":" if games == GAMES else f", over {len(games)} of the {len(GAMES)} games only:"
     sampled = _sampled_table(records, algos, games, header_row)
+    if partial:
+        lines += ["", f"Not in the aggregates (no seed run on every game): {', '.join(partial)}."]
     return "\n".join([header, "", *lines, *raw, *sampled]) + "\n"
 
 

@@ -92,3 +92,21 @@ def test_report_adds_the_sampled_action_table_where_every_game_has_it() -> None:
     assert "With actions sampled" not in atari100k.report(greedy_only)
     with pytest.raises(ValueError, match="eval_min"):
         atari100k.score_matrix(records, "acer", key="eval_min")
+
+
+def test_report_keeps_a_peer_run_on_some_games_out_of_the_aggregates() -> None:
+    """
+    A peer with Breakout only (DQN at human level there) has no row in the bootstrap table, is named as left out, and
+    appears in the every-seed table with its Breakout score and "-" elsewhere (no mean of the five).
+    """
+    records = [
+        {"env": f"{game}NoFrameskip-v4", "algo": "acer", "seed": 0, "eval_mean": atari100k.RANDOM_SCORES[game]}
+        for game in atari100k.GAMES
+    ]
+    records.append({"env": "BreakoutNoFrameskip-v4", "algo": "dqn", "seed": 0, "eval_mean": atari100k.HUMAN_SCORES["Breakout"]})
+    text = atari100k.report(records)
+    aggregate_part, every_seed_part = text.split("Over every seed run")
+    assert "| acer | 1 |" in aggregate_part and "| dqn | 1 |" not in aggregate_part
+    assert "Not in the aggregates (no seed run on every game): dqn." in aggregate_part
+    assert "| dqn | raw | - | 30.5 (1) | - | - | - | |" in every_seed_part
+    assert "| dqn | human-normalised | - | 1.000 | - | - | - | - |" in every_seed_part
