@@ -103,7 +103,8 @@ def test_report_keeps_a_peer_run_on_some_games_out_of_the_aggregates() -> None:
         {"env": f"{game}NoFrameskip-v4", "algo": "acer", "seed": 0, "eval_mean": atari100k.RANDOM_SCORES[game]}
         for game in atari100k.GAMES
     ]
-    records.append({"env": "BreakoutNoFrameskip-v4", "algo": "dqn", "seed": 0, "eval_mean": atari100k.HUMAN_SCORES["Breakout"]})
+    human_breakout = atari100k.HUMAN_SCORES["Breakout"]
+    records.append({"env": "BreakoutNoFrameskip-v4", "algo": "dqn", "seed": 0, "eval_mean": human_breakout})
     text = atari100k.report(records)
     aggregate_part, every_seed_part = text.split("Over every seed run")
     assert "| acer | 1 |" in aggregate_part and "| dqn | 1 |" not in aggregate_part
