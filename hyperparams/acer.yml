@@ -133,6 +133,7 @@ LunarLanderContinuous-v3:
 # 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
 # docs/benchmarks/README.md) found no better setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k.
 # With normalize: true (otherwise this entry) seed 0 scored 2870, against 6297 with raw rewards.
+# With learning_rate lin_3e-4 (otherwise this entry) seed 1 scored 5578, against 3309 with the constant 3e-4.
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
