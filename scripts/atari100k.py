@@ -165,15 +165,26 @@ def _aggregate_rows(scores: np.ndarray) -> list[str]:
     return cells
 
 
-def _sampled_table(records: list[dict], algos: list[str], games: tuple[str, ...], header: str) -> list[str]:
-    """The sampled-action table: one row per algorithm with ``eval_stochastic_mean`` on every game ([] if none)."""
-    rows = []
+def _algorithm_rows(records: list[dict], algos: list[str], games: tuple[str, ...], key: str) -> tuple[list[str], list[str]]:
+    """
+    One aggregate row per algorithm with a seed that has ``key`` on every game, and the algorithms without one.
+
+    :return: the table rows and the names of the algorithms left out
+    """
+    rows, left_out = [], []
     for algo in algos:
         try:
-            scores = score_matrix(records, algo, games, key="eval_stochastic_mean")
-        except ValueError:  # not evaluated with sampled actions on every game
+            scores = score_matrix(records, algo, games, key=key)
+        except ValueError:  # no seed with this score on every game
+            left_out.append(algo)
             continue
         rows.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(_aggregate_rows(scores)) + " |")
+    return rows, left_out
+
+
+def _sampled_table(records: list[dict], algos: list[str], games: tuple[str, ...], header: str) -> list[str]:
+    """The sampled-action table: one row per algorithm with ``eval_stochastic_mean`` on every game ([] if none)."""
+    rows, _ = _algorithm_rows(records, algos, games, key="eval_stochastic_mean")
     if not rows:
         return []
     title = "With actions sampled from the policy (`--stochastic-eval`; seeds with it on every game):"
@@ -186,15 +197,8 @@ def report(records: list[dict]) -> str:
     algos = list(dict.fromkeys(r["algo"] for r in records))
     games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
     header_row = "| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |"
-    lines = [header_row, _separator(len(games) + 5)]
-    partial = []  # algorithms with no seed run on every game: in the every-seed table only
-    for algo in algos:
-        try:
-            scores = score_matrix(records, algo, games)
-        except ValueError:
-            partial.append(algo)
-            continue
-        lines.append(f"| {algo} | {scores.shape[0]} | " + " | ".join(_aggregate_rows(scores)) + " |")
+    rows, partial = _algorithm_rows(records, algos, games, key="eval_mean")  # partial: in the every-seed table only
+    lines = [header_row, _separator(len(games) + 5), *rows]
     for name, per_game in REFERENCES.items():
         published = np.array([[per_game[game] for game in games]])  # (1, n_games)
         cells = [f"{per_game[game]:.2f}" for game in games]
