@@ -125,15 +125,17 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# Tuned lightly (the trust region off against on, 3 seeds each; the other MuJoCo entries share the settings under
-# `<<:` but keep the trust region). scripts/benchmark.py protocol, 300k steps, fixed std 0.3 (learn_std=False,
-# log_std_init=-1.2): final eval 6297 (seed 0), 3309 (seed 1) and 3760 (seed 2), 4455 +- 1315 without the trust region;
-# 4442, 3066 and 3397, 3635 +- 586 with it (it bound on 22-24% of the states); with the learned std from -0.5 and the
-# trust region: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). A
-# 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
-# docs/benchmarks/README.md) found no better setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k.
-# With normalize: true (otherwise this entry) seed 0 scored 2870, against 6297 with raw rewards.
-# With learning_rate lin_3e-4 (otherwise this entry) seed 1 scored 5578, against 3309 with the constant 3e-4.
+# Tuned lightly (the trust region on and off, then the learning rate's schedule, 3 seeds each; the other MuJoCo
+# entries share the settings under `<<:` with the constant rate, and keep the trust region). scripts/benchmark.py
+# protocol, 300k steps, fixed std 0.3 (learn_std=False, log_std_init=-1.2), no trust region, the learning rate decayed
+# linearly from 3e-4 to 0 (n_timesteps is 3e5 because the schedule runs over the whole budget): final eval 6177
+# (seed 0), 5578 (seed 1) and 5277 (seed 2), 5677 +- 374. With the constant 3e-4: 6297, 3309 and 3760, 4455 +- 1315;
+# with the constant rate and the trust region: 4442, 3066 and 3397, 3635 +- 586 (it bound on 22-24% of the states);
+# with the learned std from -0.5, the trust region and the constant rate: 2859 +- 1730. PPO with the zoo
+# HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). A 20-trial Optuna study at 60k steps (learning
+# rate, std, c, delta, average decay, q_coef, activation; docs/benchmarks/README.md) found no better constant setting;
+# its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k. With normalize: true (and the constant rate) seed 0
+# scored 2870.
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
@@ -149,6 +151,8 @@ HalfCheetah-v5:
     learning_rate: !!float 3e-4
     truncation_clip: 5.0
     policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
+  n_timesteps: !!float 3e5
+  learning_rate: lin_3e-4
   trust_region: false
 
 # untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
