@@ -159,6 +159,7 @@ HalfCheetah-v5:
 # normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
 # final eval 2581 (seed 0), 1765 (seed 1) and 1613 (seed 2); PPO with the zoo Hopper-v4 settings 1015, 1004 and 538, SAC 3231 (seed 0).
 # A fixed std of 0.3 (learn_std=False, log_std_init=-1.2) instead of the learned std scored 294 (seed 0).
+# With learning_rate lin_3e-4 (otherwise this entry) seed 0 scored 3174, against 2581 with the constant 3e-4.
 Hopper-v5:
   <<: *mujoco-defaults
   normalize: true
@@ -167,6 +168,7 @@ Hopper-v5:
 # untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0).
 # scripts/benchmark.py protocol, 300k steps: final eval 1738 (seed 0), 2743 (seed 1) and 3292 (seed 2), 2591 +- 644;
 # PPO with the zoo Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0).
+# With learning_rate lin_3e-4 (otherwise this entry) seed 0 scored 3982, against 1738 with the constant 3e-4.
 Walker2d-v5:
   <<: *mujoco-defaults
   normalize: true
