@@ -2,6 +2,9 @@
 # linearly to 0 over the run (lin_3e-4) instead of held at 3e-4, every other setting as the entry has it. The seeds
 # spread from 3309 to 6297 and a curve fell by half between 150k and 210k steps: do smaller late steps keep what the
 # early ones learned?
+# Answered on seeds 0-2 (6177 / 5578 / 5277, against 6297 / 3309 / 3760 with the constant rate): the entry now carries
+# this rate, with n_timesteps 3e5 so that the zoo's schedule spans the 300k steps measured here. This file stays as
+# the one the runs used (scripts/benchmark.py --timesteps 300000 sets their budget).
 HalfCheetah-v5:
   n_envs: 2
   n_timesteps: !!float 1e6
