@@ -126,7 +126,8 @@ LunarLanderContinuous-v3:
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
 # Tuned lightly (the trust region on and off, then the learning rate's schedule, 3 seeds each; the other MuJoCo
-# entries share the settings under `<<:` with the constant rate, and keep the trust region). scripts/benchmark.py
+# entries share the settings under `<<:` with the constant rate, which Hopper-v5 and Walker2d-v5 replace with this
+# entry's decayed one, and keep the trust region). scripts/benchmark.py
 # protocol, 300k steps, fixed std 0.3 (learn_std=False, log_std_init=-1.2), no trust region, the learning rate decayed
 # linearly from 3e-4 to 0 (n_timesteps is 3e5 because the schedule runs over the whole budget): final eval 6177
 # (seed 0), 5578 (seed 1) and 5277 (seed 2), 5677 +- 374. With the constant 3e-4: 6297, 3309 and 3760, 4455 +- 1315;
@@ -155,31 +156,38 @@ HalfCheetah-v5:
   learning_rate: lin_3e-4
   trust_region: false
 
-# untuned starting point (one setting tried against the shared defaults at 50k steps, 1 seed: final eval 1212 with
-# normalize: true and log_std_init=-1.0, 507 with the shared defaults). scripts/benchmark.py protocol, 300k steps:
-# final eval 2581 (seed 0), 1765 (seed 1) and 1613 (seed 2); PPO with the zoo Hopper-v4 settings 1015, 1004 and 538, SAC 3231 (seed 0).
-# A fixed std of 0.3 (learn_std=False, log_std_init=-1.2) instead of the learned std scored 294 (seed 0).
-# With learning_rate lin_3e-4 (otherwise this entry) seed 0 scored 3174, against 2581 with the constant 3e-4.
+# Tuned lightly (the learning rate's schedule, 3 seeds each; a fixed std also tried, 1 seed), from a starting point
+# picked at 50k steps (1 seed: final eval 1212 with normalize: true and log_std_init=-1.0, 507 with the shared
+# defaults). scripts/benchmark.py protocol, 300k steps, the learning rate decayed linearly from 3e-4 to 0 (n_timesteps
+# is 3e5 because the schedule runs over the whole budget): final eval 3174 (seed 0), 3445 (seed 1) and 1985 (seed 2),
+# 2868 +- 634. With the constant 3e-4: 2581, 1765 and 1613, 1987 +- 425. PPO with the zoo Hopper-v4 settings 1015,
+# 1004 and 538 (852 +- 222), SAC 3231 (seed 0). A fixed std of 0.3 (learn_std=False, log_std_init=-1.2) instead of the
+# learned std scored 294 (seed 0, constant rate).
 Hopper-v5:
   <<: *mujoco-defaults
+  n_timesteps: !!float 3e5
+  learning_rate: lin_3e-4
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
-# untuned starting point (the Hopper-v5 settings: normalised observations and rewards, log_std_init=-1.0).
-# scripts/benchmark.py protocol, 300k steps: final eval 1738 (seed 0), 2743 (seed 1) and 3292 (seed 2), 2591 +- 644;
-# PPO with the zoo Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0).
-# With learning_rate lin_3e-4 (otherwise this entry) seed 0 scored 3982, against 1738 with the constant 3e-4.
+# Tuned lightly (the learning rate's schedule, 3 seeds each): the Hopper-v5 settings (normalised observations and
+# rewards, log_std_init=-1.0, the learning rate decayed linearly from 3e-4 to 0; n_timesteps is 3e5 because the
+# schedule runs over the whole budget). scripts/benchmark.py protocol, 300k steps: final eval 3982 (seed 0), 2321
+# (seed 1) and 4333 (seed 2), 3545 +- 877. With the constant 3e-4: 1738, 2743 and 3292, 2591 +- 644. PPO with the zoo
+# Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0).
 Walker2d-v5:
   <<: *mujoco-defaults
+  n_timesteps: !!float 3e5
+  learning_rate: lin_3e-4
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # Tuned lightly (five settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
-# log_std_init=-1.0) with a third of their learning rate. scripts/benchmark.py protocol, 300k steps: final eval 1766
-# (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365, training returns still rising at the end; PPO with the zoo
-# Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the training return peaked at 967 (58k steps) and collapsed below 150;
-# a fixed std of 0.3 ended at 377, ent_coef 0 at 196; without the trust region (trust_region: false) 1315 (seed 0, 1766
-# with it).
+# log_std_init=-1.0) and a constant learning rate of 1e-4, a third of the shared 3e-4. scripts/benchmark.py protocol,
+# 300k steps: final eval 1766 (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365, training returns still rising at
+# the end; PPO with the zoo Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the training return peaked at 967 (58k
+# steps) and collapsed below 150; a fixed std of 0.3 ended at 377, ent_coef 0 at 196; without the trust region
+# (trust_region: false) 1315 (seed 0, 1766 with it).
 Ant-v5:
   <<: *mujoco-defaults
   normalize: true
