@@ -125,22 +125,21 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# Tuned lightly (the trust region on and off, then the learning rate's schedule, 3 seeds each; the other MuJoCo
-# entries share the settings under `<<:` with the constant rate, which Hopper-v5 and Walker2d-v5 replace with this
-# entry's decayed one, and keep the trust region). scripts/benchmark.py
-# protocol, 300k steps, fixed std 0.3 (learn_std=False, log_std_init=-1.2), no trust region, the learning rate decayed
-# linearly from 3e-4 to 0 (n_timesteps is 3e5 because the schedule runs over the whole budget): final eval 6177
-# (seed 0), 5578 (seed 1) and 5277 (seed 2), 5677 +- 374. With the constant 3e-4: 6297, 3309 and 3760, 4455 +- 1315;
-# with the constant rate and the trust region: 4442, 3066 and 3397, 3635 +- 586 (it bound on 22-24% of the states);
-# with the learned std from -0.5, the trust region and the constant rate: 2859 +- 1730. PPO with the zoo
-# HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed 0). A 20-trial Optuna study at 60k steps (learning
-# rate, std, c, delta, average decay, q_coef, activation; docs/benchmarks/README.md) found no better constant setting;
-# its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k. With normalize: true (and the constant rate) seed 0
-# scored 2870. With the decay started from 6e-4 (lin_6e-4) seeds 0 and 1 scored 1916 and 4965.
+# Tuned lightly (the trust region on and off, then the learning rate's schedule, 3 seeds each; the other MuJoCo entries
+# share the settings under `<<:` and keep the trust region). scripts/benchmark.py protocol, 300k steps, fixed std 0.3
+# (learn_std=False, log_std_init=-1.2), no trust region, the learning rate decayed linearly from 3e-4 to 0 (n_timesteps
+# is 3e5 because the schedule runs over the whole budget): final eval 6177 (seed 0), 5578 (seed 1) and 5277 (seed 2),
+# 5677 +- 374. With the constant 3e-4: 6297, 3309 and 3760, 4455 +- 1315; with the constant rate and the trust region:
+# 4442, 3066 and 3397, 3635 +- 586 (it bound on 22-24% of the states); with the learned std from -0.5, the trust region
+# and the constant rate: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed
+# 0). A 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
+# docs/benchmarks/README.md) found no better constant setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at
+# 300k. With normalize: true (and the constant rate) seed 0 scored 2870. With the decay started from 6e-4 (lin_6e-4)
+# seeds 0 and 1 scored 1916 and 4965.
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
-    n_timesteps: !!float 1e6
+    n_timesteps: !!float 3e5  # the linear schedule below runs over the whole budget
     policy: 'MlpPolicy'
     n_steps: 5
     buffer_size: 100000
@@ -149,11 +148,9 @@ HalfCheetah-v5:
     replay_start: 10000
     gamma: 0.99
     ent_coef: 0.001
-    learning_rate: !!float 3e-4
+    learning_rate: lin_3e-4
     truncation_clip: 5.0
     policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
-  n_timesteps: !!float 3e5
-  learning_rate: lin_3e-4
   trust_region: false
 
 # Tuned lightly (the learning rate's schedule, 3 seeds each; a fixed std also tried, 1 seed), from a starting point
@@ -165,8 +162,6 @@ HalfCheetah-v5:
 # learned std scored 294 (seed 0, constant rate).
 Hopper-v5:
   <<: *mujoco-defaults
-  n_timesteps: !!float 3e5
-  learning_rate: lin_3e-4
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
@@ -177,19 +172,18 @@ Hopper-v5:
 # Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0).
 Walker2d-v5:
   <<: *mujoco-defaults
-  n_timesteps: !!float 3e5
-  learning_rate: lin_3e-4
   normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
 
 # Tuned lightly (five settings compared at 300k steps): the Hopper-v5 settings (normalised observations and rewards,
-# log_std_init=-1.0) and a constant learning rate of 1e-4, a third of the shared 3e-4. scripts/benchmark.py protocol,
-# 300k steps: final eval 1766 (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365, training returns still rising at
-# the end; PPO with the zoo Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the training return peaked at 967 (58k
-# steps) and collapsed below 150; a fixed std of 0.3 ended at 377, ent_coef 0 at 196; without the trust region
-# (trust_region: false) 1315 (seed 0, 1766 with it).
+# log_std_init=-1.0) and a constant learning rate of 1e-4, a third of the 3e-4 it was compared with.
+# scripts/benchmark.py protocol, 300k steps: final eval 1766 (seed 0), 1162 (seed 1) and 893 (seed 2), 1274 +- 365,
+# training returns still rising at the end; PPO with the zoo Ant-v4 settings 195 +- 28 (3 seeds). With lr 3e-4 the
+# training return peaked at 967 (58k steps) and collapsed below 150; a fixed std of 0.3 ended at 377, ent_coef 0 at 196;
+# without the trust region (trust_region: false) 1315 (seed 0, 1766 with it).
 Ant-v5:
   <<: *mujoco-defaults
+  n_timesteps: !!float 1e6
   normalize: true
   learning_rate: !!float 1e-4
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.0)"
@@ -198,6 +192,7 @@ Ant-v5:
 Humanoid-v5:
   <<: *mujoco-defaults
   n_timesteps: !!float 2e6
+  learning_rate: !!float 3e-4
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
 # untuned starting point; measured once (1 seed, 30k steps, not 5e5): success rate 0.82 over 50
