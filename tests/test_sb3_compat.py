@@ -17,6 +17,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecNormalize
 
+import sb3_acer
 from sb3_acer import ACER
 from sb3_acer.acer import DIAGNOSTICS
 from sb3_acer.buffers import DictTrajectoryReplayBuffer
@@ -330,6 +331,19 @@ def test_multi_input_policy(discrete: bool, n_envs: int) -> None:
     obs = env.reset()
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (n_envs, *env.action_space.shape) and all(env.action_space.contains(a) for a in action)
+
+
+def test_policies_exported_at_top_level() -> None:
+    # every policy name ACER accepts is importable from the package, as the class the name stands for
+    assert set(ACER.policy_aliases) <= set(sb3_acer.__all__)
+    for name, policy_class in ACER.policy_aliases.items():
+        assert getattr(sb3_acer, name) is policy_class
+    model = ACER(sb3_acer.MlpLstmPolicy, "CartPole-v1", policy_kwargs=dict(TINY, lstm_hidden_size=8), **_no_policy(FAST))
+    assert type(model.policy) is ACER.policy_aliases["MlpLstmPolicy"]
+
+
+def _no_policy(kwargs: dict[str, Any]) -> dict[str, Any]:
+    return {key: value for key, value in kwargs.items() if key != "policy_kwargs"}
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
