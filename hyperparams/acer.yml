@@ -157,7 +157,7 @@ HalfCheetah-v5:
 # picked at 50k steps (1 seed: final eval 1212 with normalize: true and log_std_init=-1.0, 507 with the shared
 # defaults). scripts/benchmark.py protocol, 300k steps, the learning rate decayed linearly from 3e-4 to 0 (n_timesteps
 # is 3e5 because the schedule runs over the whole budget): final eval 3174 (seed 0), 3445 (seed 1) and 1985 (seed 2),
-# 2868 +- 634. With the constant 3e-4: 2581, 1765 and 1613, 1987 +- 425. PPO with the zoo Hopper-v4 settings 1015,
+# 2868 +- 634. With the constant 3e-4: 2581, 1765 and 1613, 1986 +- 425. PPO with the zoo Hopper-v4 settings 1015,
 # 1004 and 538 (852 +- 222), SAC 3231 (seed 0). A fixed std of 0.3 (learn_std=False, log_std_init=-1.2) instead of the
 # learned std scored 294 (seed 0, constant rate).
 Hopper-v5:

@@ -1,7 +1,7 @@
 # The Hopper-v5 entry of hyperparams/acer.yml (normalised observations and rewards, learned std from -1.0, trust region
 # on) with its learning rate decayed linearly to 0 over the run (lin_3e-4) instead of held at 3e-4, every other
 # setting as the entry has it. On HalfCheetah-v5 the decayed rate lifted seed 1 from 3309 to 5578: does it carry over?
-# Answered on seeds 0-2 (3174 / 3445 / 1985, 2868 +- 634, against 2581 / 1765 / 1613, 1987 +- 425 with the constant
+# Answered on seeds 0-2 (3174 / 3445 / 1985, 2868 +- 634, against 2581 / 1765 / 1613, 1986 +- 425 with the constant
 # rate): the entry now carries this rate, with n_timesteps 3e5 so that the zoo's schedule spans the 300k steps measured
 # here. This file stays as the one the runs used (scripts/benchmark.py --timesteps 300000 sets their budget).
 Hopper-v5:
