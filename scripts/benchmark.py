@@ -331,6 +331,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             n_envs=manager.n_envs,
             hyperparams=raw,
             zoo_command="python scripts/train.py " + shlex.join(command),
+            eval_episodes=spec.eval_episodes,
             eval_mean=eval_mean,
             eval_std=eval_std,
             threshold=spec.threshold,

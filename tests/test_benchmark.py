@@ -223,6 +223,7 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
         assert len(record["curve_steps"]) == len(record["curve_returns"]) > 0
         assert record["steps_per_s"] > 0 and record["peak_mem_mb"] > 0 and record["threshold"] == 475.0
         assert record["zoo_command"].startswith(f"python scripts/train.py --algo {record['algo']} --env CartPole-v1 -n 2000")
+        assert record["eval_episodes"] == 2  # the record says how many games its evaluation played
     table = (out / "table.md").read_text()
     assert "### CartPole-v1" in table and "| acer |" in table and "| a2c |" in table
     assert "final eval with sampled actions" in table
