@@ -338,12 +338,8 @@ def test_policies_exported_at_top_level() -> None:
     assert set(ACER.policy_aliases) <= set(sb3_acer.__all__)
     for name, policy_class in ACER.policy_aliases.items():
         assert getattr(sb3_acer, name) is policy_class
-    model = ACER(sb3_acer.MlpLstmPolicy, "CartPole-v1", policy_kwargs=dict(TINY, lstm_hidden_size=8), **_no_policy(FAST))
+    model = ACER(sb3_acer.MlpLstmPolicy, "CartPole-v1", **dict(FAST, policy_kwargs=dict(TINY, lstm_hidden_size=8)))
     assert type(model.policy) is ACER.policy_aliases["MlpLstmPolicy"]
-
-
-def _no_policy(kwargs: dict[str, Any]) -> dict[str, Any]:
-    return {key: value for key, value in kwargs.items() if key != "policy_kwargs"}
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
