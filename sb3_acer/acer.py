@@ -107,6 +107,9 @@ class ACER(OffPolicyAlgorithm):
         probabilities
     :param average_decay: Decay ``alpha`` of the average policy network, ``theta_a <- alpha theta_a + (1 - alpha) theta``
     :param n_sdn_samples: Number of samples ``n`` of the stochastic dueling network (Box actions)
+    :param n_correction_samples: Number of actions ``a' ~ pi(.|x)`` drawn per state for the bias-correction term of
+        the policy gradient (eq. 16; Box actions), which then takes their mean; the paper draws 1. Discrete actions
+        take the exact sum over actions instead
     :param lstm_burn_in: LSTM policies: steps before each replayed segment unrolled without gradient from the stored
         state, to refresh it (R2D2's burn-in); 0 starts from the stored state itself
     :param action_noise: Not supported: ACER acts with its stochastic policy, which is the recorded mu
@@ -153,6 +156,7 @@ class ACER(OffPolicyAlgorithm):
         trust_region_space: str = "statistics",
         average_decay: float = 0.99,
         n_sdn_samples: int = 5,
+        n_correction_samples: int = 1,
         lstm_burn_in: int = 0,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[TrajectoryReplayBuffer] | None = None,
@@ -175,6 +179,7 @@ class ACER(OffPolicyAlgorithm):
             trust_region_space=trust_region_space,
             average_decay=average_decay,
             n_sdn_samples=n_sdn_samples,
+            n_correction_samples=n_correction_samples,
             action_noise=action_noise,
             buffer_size=buffer_size,
             lstm_burn_in=lstm_burn_in,
@@ -214,6 +219,7 @@ class ACER(OffPolicyAlgorithm):
         self.trust_region_space = trust_region_space
         self.average_decay = average_decay
         self.n_sdn_samples = n_sdn_samples
+        self.n_correction_samples = n_correction_samples
         self.lstm_burn_in = lstm_burn_in
         if _init_setup_model:
             self._setup_model()
@@ -230,6 +236,7 @@ class ACER(OffPolicyAlgorithm):
             trust_region_space=self.trust_region_space,
             average_decay=self.average_decay,
             n_sdn_samples=self.n_sdn_samples,
+            n_correction_samples=self.n_correction_samples,
             action_noise=self.action_noise,
             buffer_size=self.buffer_size,
             lstm_burn_in=self.lstm_burn_in,
@@ -443,7 +450,15 @@ class ACER(OffPolicyAlgorithm):
         stats = stats_all[:n_rows]
         phi = stats.detach()  # the statistics on which g, k and z live
         terms = self._terms(
-            self.policy, batch, phi, stats_all, latent_all, self.gamma, self.truncation_clip, self.n_sdn_samples
+            self.policy,
+            batch,
+            phi,
+            stats_all,
+            latent_all,
+            self.gamma,
+            self.truncation_clip,
+            self.n_sdn_samples,
+            self.n_correction_samples,
         )
         surrogate, q_taken, q_ret, critic_loss, ratio = (
             terms.surrogate,

@@ -18,6 +18,7 @@ Q(x_t, a) - V(x_t), exact sum over a        ``q_values - values``           eq. 
 Q^opc(x_t, a_t) - V(x_t)                    ``q_opc - values``              eq. 16
 a'_t ~ pi(.|x_t), rho'_t, Q~(x_t, a'_t)     ``*_sampled``                   eq. 16
 grad_phi log pi(a|x_t)                      ``log_prob_grad_*``             eq. 16
+k draws a'_{t,j} ~ pi(.|x_t), mean over j   leading ``k`` of ``*_sampled``  eq. 16 (k = 1)
 ==========================================  ==============================  ========
 """
 
@@ -126,17 +127,21 @@ def continuous_policy_surrogate(
     truncation_clip: float,
 ) -> PolicySurrogate:
     """
-    Continuous ACER policy gradient with the one-sample bias correction (eq. 16)::
+    Continuous ACER policy gradient with the sampled bias correction (eq. 16)::
 
         g = min(c, rho_t) grad log pi(a_t) (Q^opc_t - V_t)
           + [1 - c / rho'_t]_+ (Q~(x_t, a'_t) - V_t) grad log pi(a'_t),    a'_t ~ pi(.|x_t)
 
+    The paper draws one ``a'_t`` per state. Given ``k`` of them (the ``*_sampled`` arguments with a leading dimension
+    ``k``), the correction term is the mean of the ``k`` one-sample terms: the same expectation, ``k`` times less
+    variance from the draw of ``a'``.
+
     :param log_prob_taken: ``log pi(a_t|x_t)``, ``(N,)``, carries the gradient
     :param behaviour_log_prob_taken: ``log mu(a_t|x_t)``, ``(N,)``
     :param q_opc: Q_opc targets, ``(N,)``
-    :param log_prob_sampled: ``log pi(a'_t|x_t)``, ``(N,)``, carries the gradient
-    :param behaviour_log_prob_sampled: ``log mu(a'_t|x_t)``, ``(N,)``
-    :param q_sampled: ``Q~(x_t, a'_t)``, ``(N,)``
+    :param log_prob_sampled: ``log pi(a'_t|x_t)``, ``(N,)``, or ``(k, N)`` for ``k`` draws, carries the gradient
+    :param behaviour_log_prob_sampled: ``log mu(a'_t|x_t)``, ``(N,)`` or ``(k, N)``
+    :param q_sampled: ``Q~(x_t, a'_t)``, ``(N,)`` or ``(k, N)``
     :param values: ``V(x_t)``, ``(N,)``
     :param truncation_clip: ``c`` >= 0
     :return: per-row surrogates ``(N,)`` and the truncated weights ``min(c, rho_t)``
@@ -144,9 +149,13 @@ def continuous_policy_surrogate(
     values = values.detach()
     truncated_weight = th.clamp(importance_ratio(log_prob_taken, behaviour_log_prob_taken), max=truncation_clip)
     truncated = truncated_weight * log_prob_taken * (q_opc.detach() - values)
+    log_prob_sampled, behaviour_log_prob_sampled, q_sampled = _with_sample_dim(
+        log_prob_taken, log_prob_sampled, behaviour_log_prob_sampled, q_sampled
+    )  # (N,) -> (1, N); (k, N) as they are
     ratio_sampled = importance_ratio(log_prob_sampled, behaviour_log_prob_sampled)
     correction_weight = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0)
-    correction = correction_weight * log_prob_sampled * (q_sampled.detach() - values)
+    # (k, N) -> (N,): the mean of the k one-sample corrections
+    correction = (correction_weight * log_prob_sampled * (q_sampled.detach() - values)).mean(dim=0)
     return PolicySurrogate(truncated, correction, truncated_weight)
 
 
@@ -168,28 +177,48 @@ def continuous_policy_gradient(
 
         g = min(c, rho_t) (Q^opc_t - V_t) grad log pi(a_t) + [1 - c / rho'_t]_+ (Q~(x_t, a'_t) - V_t) grad log pi(a'_t)
 
+    with the second term averaged over the ``k`` draws of ``a'_t`` when there are ``k``.
     :func:`continuous_policy_surrogate` with autograd is the reference it is tested against.
 
     :param log_prob_taken: ``log pi(a_t|x_t)``, ``(N,)``
     :param behaviour_log_prob_taken: ``log mu(a_t|x_t)``, ``(N,)``
     :param q_opc: Q_opc targets, ``(N,)``
-    :param log_prob_sampled: ``log pi(a'_t|x_t)``, ``(N,)``
-    :param behaviour_log_prob_sampled: ``log mu(a'_t|x_t)``, ``(N,)``
-    :param q_sampled: ``Q~(x_t, a'_t)``, ``(N,)``
+    :param log_prob_sampled: ``log pi(a'_t|x_t)``, ``(N,)``, or ``(k, N)`` for ``k`` draws
+    :param behaviour_log_prob_sampled: ``log mu(a'_t|x_t)``, ``(N,)`` or ``(k, N)``
+    :param q_sampled: ``Q~(x_t, a'_t)``, ``(N,)`` or ``(k, N)``
     :param values: ``V(x_t)``, ``(N,)``
     :param truncation_clip: ``c`` >= 0
     :param log_prob_grad_taken: ``grad_phi log pi(a_t|x_t)``, ``(N, p)``
-    :param log_prob_grad_sampled: ``grad_phi log pi(a'_t|x_t)``, ``(N, p)``
+    :param log_prob_grad_sampled: ``grad_phi log pi(a'_t|x_t)``, ``(N, p)`` or ``(k, N, p)``
     :return: the per-row surrogates (no gradient) and ``g``, ``(N, p)``
     """
     with th.no_grad():
         values = values.detach()
         truncated_weight = th.clamp(importance_ratio(log_prob_taken, behaviour_log_prob_taken), max=truncation_clip)
         taken_coef = truncated_weight * (q_opc.detach() - values)  # d truncated / d log pi(a_t), (N,)
+        log_prob_sampled, behaviour_log_prob_sampled, q_sampled, log_prob_grad_sampled = _with_sample_dim(
+            log_prob_taken, log_prob_sampled, behaviour_log_prob_sampled, q_sampled, log_prob_grad_sampled
+        )  # (N,) -> (1, N) and (N, p) -> (1, N, p); with k samples as they are
         ratio_sampled = importance_ratio(log_prob_sampled, behaviour_log_prob_sampled)
+        # d correction / d log pi(a'_{t,j}), the mean over j taken below, (k, N)
         sampled_coef = th.clamp(1.0 - truncation_clip / ratio_sampled, min=0.0) * (q_sampled.detach() - values)
         surrogate = PolicySurrogate(
-            taken_coef * log_prob_taken.detach(), sampled_coef * log_prob_sampled.detach(), truncated_weight
+            taken_coef * log_prob_taken.detach(), (sampled_coef * log_prob_sampled).mean(dim=0), truncated_weight
         )
-        grad = taken_coef.unsqueeze(-1) * log_prob_grad_taken + sampled_coef.unsqueeze(-1) * log_prob_grad_sampled
+        correction_grad = (sampled_coef.unsqueeze(-1) * log_prob_grad_sampled).mean(dim=0)  # (k, N, p) -> (N, p)
+        grad = taken_coef.unsqueeze(-1) * log_prob_grad_taken + correction_grad
     return surrogate, grad
+
+
+def _with_sample_dim(log_prob_taken: th.Tensor, *sampled: th.Tensor) -> tuple[th.Tensor, ...]:
+    """
+    :param log_prob_taken: ``(N,)``, the shape of one draw per state
+    :param sampled: the ``*_sampled`` arguments, each for one draw per state (``(N,)``, ``(N, p)``) or for ``k``
+        draws per state (``(k, N)``, ``(k, N, p)``)
+    :return: the same tensors, each with the leading sample dimension ``k`` (``1`` added for one draw)
+    """
+    if sampled[0].dim() == log_prob_taken.dim():
+        return tuple(tensor.unsqueeze(0) for tensor in sampled)
+    if sampled[0].dim() != log_prob_taken.dim() + 1:
+        raise ValueError(f"log_prob_sampled must have shape (N,) or (k, N), got {tuple(sampled[0].shape)}")
+    return sampled

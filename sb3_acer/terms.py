@@ -16,7 +16,7 @@ Q(x_t, a_t), Q~(x_t, a_t)           ``q_taken``             Algorithm 2 / eq. 13
 Q^ret                               ``q_ret``               eq. 5
 Q^opc                               ``q_opc``               eq. 21 (continuous policy gradient)
 c_t = min(1, rho_t^(1/d))           ``traces``              eq. 5, Algorithm 3 (d = 1: discrete)
-a'_t ~ pi(.|x_t)                    ``sampled``             eq. 16 (bias correction sample)
+a'_t ~ pi(.|x_t) (k of them)        ``sampled``             eq. 16 (bias correction samples)
 u_1..u_n ~ pi(.|x_t)                ``sdn_samples``         eq. 13 (SDN average advantage)
 (Q^ret - Q~)^2 + (V_target - V)^2   ``critic_loss``         eq. 14, Algorithm 3
 ==================================  ======================  ===================================
@@ -88,6 +88,7 @@ def discrete_terms(
     gamma: float,
     truncation_clip: float,
     n_sdn_samples: int,
+    n_correction_samples: int,
 ) -> UpdateTerms:
     """
     Algorithm 2: Retrace with ``min(1, rho)`` traces, eq. 9 surrogate and its closed-form gradient, Q loss.
@@ -100,6 +101,7 @@ def discrete_terms(
     :param gamma: discount factor
     :param truncation_clip: importance-weight truncation ``c`` (eq. 9)
     :param n_sdn_samples: SDN samples ``n`` (eq. 13; Box actions only)
+    :param n_correction_samples: draws ``k`` of ``a'_t`` for the bias correction (eq. 16; Box actions only)
     :return: the terms
     """
     n_steps, n_seg = batch.rewards.shape
@@ -142,6 +144,7 @@ def continuous_terms(
     gamma: float,
     truncation_clip: float,
     n_sdn_samples: int,
+    n_correction_samples: int,
 ) -> UpdateTerms:
     """
     Algorithm 3: Retrace with ``min(1, rho^(1/d))`` traces, Q_opc, eq. 16 surrogate and its gradient, eq. 14 critic.
@@ -154,6 +157,7 @@ def continuous_terms(
     :param gamma: discount factor
     :param truncation_clip: importance-weight truncation ``c`` (eq. 9)
     :param n_sdn_samples: SDN samples ``n`` (eq. 13; Box actions only)
+    :param n_correction_samples: draws ``k`` of ``a'_t`` for the bias correction (eq. 16; Box actions only)
     :return: the terms
     """
     n_steps, n_seg = batch.rewards.shape
@@ -162,18 +166,21 @@ def continuous_terms(
     assert isinstance(distribution, DiagGaussian) and isinstance(critic, StochasticDuelingCritic)
     actions = batch.actions.reshape(n_rows, -1)  # (T, B, d) -> (T * B, d)
     behaviour_stats = batch.behaviour_stats.reshape(n_rows, -1)  # (T, B, 2d) -> (T * B, 2d)
-    sampled = distribution.sample(phi)  # a'_t ~ pi(.|x_t), (T * B, d)
+    sampled = distribution.sample(phi, n_correction_samples)  # a'_{t,j} ~ pi(.|x_t), (k, T * B, d)
     sdn_samples = distribution.sample(phi, n_sdn_samples)  # u_i ~ pi(.|x_t), (n, T * B, d)
-    # the taken and the sampled action together, for Q~ and each per-state function below: (2, T * B, d)
-    taken_and_sampled = th.stack([actions, sampled])
-    q_tilde, values = critic(latent_all[:n_rows], taken_and_sampled, sdn_samples)  # Q~ (2, T * B), V (T * B,)
-    q_taken, q_sampled = q_tilde
+    # the taken and the sampled actions together, for Q~ and each per-state function below: (1 + k, T * B, d)
+    taken_and_sampled = th.cat([actions.unsqueeze(0), sampled])
+    q_tilde, values = critic(latent_all[:n_rows], taken_and_sampled, sdn_samples)  # Q~ (1 + k, T * B), V (T * B,)
+    q_taken, q_sampled = q_tilde[0], q_tilde[1:]  # (T * B,), (k, T * B)
     with th.no_grad():
         extra_values = critic.values(None, latent_all[n_rows:])  # (B + K,)
-    # (2, T * B, d) -> (2, T * B)
-    log_prob_taken, log_prob_sampled = distribution.log_prob(phi, taken_and_sampled)
-    behaviour_log_prob_taken, behaviour_log_prob_sampled = distribution.behaviour_log_prob(behaviour_stats, taken_and_sampled)
-    log_prob_grad_taken, log_prob_grad_sampled = distribution.log_prob_gradient(phi, taken_and_sampled)  # (2, T * B, p)
+    # (1 + k, T * B, d) -> (1 + k, T * B): the taken action's row, then the k sampled ones'
+    log_probs = distribution.log_prob(phi, taken_and_sampled)
+    log_prob_taken, log_prob_sampled = log_probs[0], log_probs[1:]
+    behaviour_log_probs = distribution.behaviour_log_prob(behaviour_stats, taken_and_sampled)
+    behaviour_log_prob_taken, behaviour_log_prob_sampled = behaviour_log_probs[0], behaviour_log_probs[1:]
+    log_prob_grads = distribution.log_prob_gradient(phi, taken_and_sampled)  # (1 + k, T * B, p)
+    log_prob_grad_taken, log_prob_grad_sampled = log_prob_grads[0], log_prob_grads[1:]
     log_ratio = log_importance_ratio(log_prob_taken, behaviour_log_prob_taken)
     ratio = ratio_from_log(log_ratio)
     next_values = next_state_values(th.cat([values.detach(), extra_values]), batch)

@@ -46,6 +46,7 @@ def check_arguments(
     buffer_size: int,
     lstm_burn_in: int = 0,
     trust_region_space: str = "statistics",
+    n_correction_samples: int = 1,
 ) -> None:
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
@@ -77,6 +78,10 @@ def check_arguments(
         (
             isinstance(n_sdn_samples, (int, np.integer)) and n_sdn_samples >= 1,
             f"n_sdn_samples must be an integer >= 1, got {n_sdn_samples!r}",
+        ),
+        (
+            isinstance(n_correction_samples, (int, np.integer)) and n_correction_samples >= 1,
+            f"n_correction_samples must be an integer >= 1, got {n_correction_samples!r}",
         ),
         (
             action_noise is None,

@@ -451,6 +451,21 @@ MUTANTS = [
         "        return super().batch_statistics_and_average(batch)",
         "recurrent policies train through the feedforward pass (no LSTM over the segment)",
     ),
+    # ---------------------------------------------------------------- k draws of a' for the bias correction
+    Mutant(
+        "M59",
+        "sb3_acer/surrogates.py",
+        "correction_grad = (sampled_coef.unsqueeze(-1) * log_prob_grad_sampled).mean(dim=0)  # (k, N, p) -> (N, p)",
+        "correction_grad = (sampled_coef.unsqueeze(-1) * log_prob_grad_sampled)[0]  # (k, N, p) -> (N, p)",
+        "eq. 16 with k draws of a': the gradient of the first draw instead of the mean over the k",
+    ),
+    Mutant(
+        "M60",
+        "sb3_acer/terms.py",
+        "q_taken, q_sampled = q_tilde[0], q_tilde[1:]  # (T * B,), (k, T * B)",
+        "q_taken, q_sampled = q_tilde[0], q_tilde[1:2]  # (T * B,), (k, T * B)",
+        "eq. 16 with k draws of a': every draw weighted with Q~ of the first",
+    ),
 ]
 
 

@@ -184,8 +184,12 @@ def test_gaussian_log_prob_gradient_matches_autograd(learn_std: bool) -> None:
 
 @pytest.mark.parametrize("clip", [0.5, 1.0, 10.0])
 @pytest.mark.parametrize("learn_std", [True, False])
-def test_continuous_policy_gradient_matches_autograd_of_the_surrogate(clip: float, learn_std: bool) -> None:
-    """Reference: autograd of eq. 16's surrogate (continuous_policy_surrogate) w.r.t. phi, through log_prob."""
+@pytest.mark.parametrize("n_draws", [1, 3])
+def test_continuous_policy_gradient_matches_autograd_of_the_surrogate(clip: float, learn_std: bool, n_draws: int) -> None:
+    """
+    Reference: autograd of eq. 16's surrogate (continuous_policy_surrogate) w.r.t. phi, through log_prob; with
+    ``n_draws`` sampled actions per state (``(k, N, d)``), also the mean of the ``k`` one-draw gradients.
+    """
     policy = _policy(discrete=False, learn_std=learn_std).double()
     distribution = policy.distribution
     assert isinstance(distribution, DiagGaussian)
@@ -194,8 +198,10 @@ def test_continuous_policy_gradient_matches_autograd_of_the_surrogate(clip: floa
     mean, log_std = distribution.mean_log_std(stats)
     behaviour = th.cat([mean + 0.5 * th.randn(mean.shape, generator=gen, dtype=th.float64), log_std + 0.3], dim=-1)
     actions = mean + th.randn(mean.shape, generator=gen, dtype=th.float64)
-    sampled = mean + th.randn(mean.shape, generator=gen, dtype=th.float64)
-    q_opc, q_sampled, values = (th.randn(64, generator=gen, dtype=th.float64) for _ in range(3))
+    draws = th.Size([n_draws]) if n_draws > 1 else th.Size([])  # (k, N, d), or (N, d) for one draw
+    sampled = mean + th.randn(draws + mean.shape, generator=gen, dtype=th.float64)
+    q_opc, values = (th.randn(64, generator=gen, dtype=th.float64) for _ in range(2))
+    q_sampled = th.randn((*draws, 64), generator=gen, dtype=th.float64)
 
     def inputs(phi: th.Tensor) -> tuple[th.Tensor, ...]:
         return (
@@ -224,3 +230,21 @@ def test_continuous_policy_gradient_matches_autograd_of_the_surrogate(clip: floa
         th.testing.assert_close(got, want.detach(), rtol=1e-12, atol=1e-12)
     if clip < 10.0:  # the bias correction is active in some rows, and so is its gradient
         assert (reference.correction != 0).any()
+    if n_draws > 1:  # the k-draw gradient is the mean of the one-draw gradients, draw by draw
+        log_prob_taken, behaviour_taken, _, log_prob_sampled, behaviour_sampled, _, _ = inputs(stats)
+        one_draw = [
+            continuous_policy_gradient(
+                log_prob_taken,
+                behaviour_taken,
+                q_opc,
+                log_prob_sampled[j],
+                behaviour_sampled[j],
+                q_sampled[j],
+                values,
+                clip,
+                distribution.log_prob_gradient(stats, actions),
+                distribution.log_prob_gradient(stats, sampled[j]),
+            )[1]
+            for j in range(n_draws)
+        ]
+        th.testing.assert_close(grad, th.stack(one_draw).mean(dim=0), rtol=1e-10, atol=1e-12)

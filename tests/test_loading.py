@@ -90,7 +90,12 @@ def test_load_overrides_of_buffer_size_replay_start_and_sdn_samples(tmp_path: Pa
 
 @pytest.mark.parametrize(
     "override, name",
-    [(dict(n_steps=0), "n_steps"), (dict(buffer_size=3), "buffer_size"), (dict(n_sdn_samples=0), "n_sdn_samples")],
+    [
+        (dict(n_steps=0), "n_steps"),
+        (dict(buffer_size=3), "buffer_size"),
+        (dict(n_sdn_samples=0), "n_sdn_samples"),
+        (dict(n_correction_samples=0), "n_correction_samples"),
+    ],
 )
 def test_bad_load_overrides_raise(tmp_path: Path, override: dict[str, Any], name: str) -> None:
     model = ACER("MlpPolicy", "Pendulum-v1", seed=0, **FAST)

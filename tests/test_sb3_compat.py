@@ -38,6 +38,7 @@ ACER_ARGS = dict(
     q_coef=0.3,
     ent_coef=0.02,
     n_sdn_samples=3,
+    n_correction_samples=2,
     batch_size=4,
     buffer_size=300,
     gamma=0.95,
@@ -454,6 +455,8 @@ def test_unsupported_action_spaces(env: gym.Env) -> None:
         (dict(action_noise=NormalActionNoise(np.zeros(1), np.ones(1))), "action_noise"),
         (dict(trust_region_space="logit"), "trust_region_space"),
         (dict(trust_region_space="probabilities"), "trust_region_space"),  # on Box actions
+        (dict(n_correction_samples=0), "n_correction_samples"),
+        (dict(n_correction_samples=2.0), "n_correction_samples"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:

@@ -156,12 +156,18 @@ def _analytic_gradient(mean: th.Tensor, log_std: th.Tensor, a_mat: th.Tensor, b_
     return th.cat([2.0 * a_mat @ mean + b_vec, 2.0 * th.diagonal(a_mat) * th.exp(2.0 * log_std)])
 
 
-def _monte_carlo_gradient(mean, log_std, mu_mean, mu_log_std, a_mat, b_vec, value, clip, seed, with_correction=True):
-    """Per-sample gradients w.r.t. phi = (mean, log_std) of (truncated + correction), a ~ mu, a' ~ pi (no gradient)."""
+def _monte_carlo_gradient(
+    mean, log_std, mu_mean, mu_log_std, a_mat, b_vec, value, clip, seed, with_correction=True, n_draws=None
+):
+    """
+    Per-sample gradients w.r.t. phi = (mean, log_std) of (truncated + correction), a ~ mu, a' ~ pi (no gradient);
+    with ``n_draws`` = k, k draws of a' per sample, ``(k, N, d)``.
+    """
     dim = mean.shape[0]
     gen = th.Generator().manual_seed(seed)
     actions = mu_mean + mu_log_std.exp() * th.randn(N_SAMPLES, dim, generator=gen, dtype=th.float64)
-    sampled = mean + log_std.exp() * th.randn(N_SAMPLES, dim, generator=gen, dtype=th.float64)
+    shape = (N_SAMPLES, dim) if n_draws is None else (n_draws, N_SAMPLES, dim)
+    sampled = mean + log_std.exp() * th.randn(shape, generator=gen, dtype=th.float64)
     phi = th.cat([mean, log_std]).expand(N_SAMPLES, 2 * dim).clone().requires_grad_(True)
     pi_mean, pi_log_std = phi[:, :dim], phi[:, dim:]
     surrogate = continuous_policy_surrogate(
@@ -214,6 +220,26 @@ def test_continuous_estimator_is_unbiased(case: str, clip: float) -> None:
     mean, stderr = grads.mean(dim=0), grads.std(dim=0) / math.sqrt(N_SAMPLES)
     assert (stderr < 0.02).all()  # the test has the power to see biases of ~0.1
     assert ((mean - expected).abs() < 5.0 * stderr + 1e-9).all(), (mean, expected, stderr)
+
+
+@pytest.mark.parametrize("clip", [0.0, 1.0])
+def test_continuous_estimator_with_several_draws_is_unbiased_with_less_variance(clip: float) -> None:
+    """
+    Reference: the analytic on-policy gradient, as above, for eq. 16 with k = 4 draws of a' per state averaged. With
+    c = 0 the truncated term is 0 and the correction is (Q(a') - V) grad log pi(a'): the mean of 4 independent draws
+    has a quarter of one draw's variance, coordinate by coordinate (checked within 20% on 200k samples).
+    """
+    case = "2d"
+    params = {key: th.tensor(value, dtype=th.float64) for key, value in CONTINUOUS_CASES[case].items() if key != "value"}
+    value = CONTINUOUS_CASES[case]["value"]
+    expected = _analytic_gradient(params["mean"], params["log_std"], params["a_mat"], params["b_vec"])
+    grads = _monte_carlo_gradient(**params, value=value, clip=clip, seed=7, n_draws=4)
+    mean, stderr = grads.mean(dim=0), grads.std(dim=0) / math.sqrt(N_SAMPLES)
+    assert ((mean - expected).abs() < 5.0 * stderr + 1e-9).all(), (mean, expected, stderr)
+    if clip == 0.0:
+        one_draw = _monte_carlo_gradient(**params, value=value, clip=clip, seed=8)
+        ratio = one_draw.var(dim=0) / grads.var(dim=0)
+        assert ((ratio > 0.8 * 4) & (ratio < 1.2 * 4)).all(), ratio
 
 
 def test_continuous_truncation_without_correction_is_biased() -> None:

@@ -272,9 +272,10 @@ def reference_gradients(
         behaviour = batch.behaviour_stats.reshape(n_rows, 2 * d)
         mu = Normal(behaviour[:, :d], behaviour[:, d:].exp())
         actions = batch.actions.reshape(n_rows, d)
-        # the draws train() made: a' ~ pi(.|x_t) first, then the n samples of the stochastic dueling network
+        # the draws train() made: the k actions a' ~ pi(.|x_t) first, then the n samples of the stochastic dueling network
         (first_stats, first_n, sampled), (second_stats, second_n, u) = samples
-        assert first_n is None and second_n == model.n_sdn_samples
+        assert first_n == model.n_correction_samples and second_n == model.n_sdn_samples
+        assert sampled.shape == (model.n_correction_samples, n_rows, d)
         th.testing.assert_close(first_stats.double(), phi.detach(), rtol=1e-6, atol=1e-6)
         th.testing.assert_close(second_stats.double(), phi.detach(), rtol=1e-6, atol=1e-6)
         sampled, u = sampled.double(), u.double()
@@ -286,10 +287,10 @@ def reference_gradients(
         v = values_all[:n_rows]
         mean_u = th.stack([advantage(u[i]) for i in range(u.shape[0])]).mean(0)
         q_tilde_taken = v + advantage(actions) - mean_u
-        q_tilde_sampled = v + advantage(sampled) - mean_u
+        q_tilde_sampled = [v + advantage(sampled[j]) - mean_u for j in range(sampled.shape[0])]
         log_pi_taken = dist.log_prob(actions).sum(-1)
         rho = (log_pi_taken - mu.log_prob(actions).sum(-1)).exp().detach()
-        rho_sampled = (dist.log_prob(sampled).sum(-1) - mu.log_prob(sampled).sum(-1)).exp().detach()
+        rho_sampled = [(dist.log_prob(a).sum(-1) - mu.log_prob(a).sum(-1)).exp().detach() for a in sampled]
         targets = dict(
             args=(
                 batch.rewards,
@@ -304,7 +305,12 @@ def reference_gradients(
         vd = v.detach()
         objective = (
             th.clamp(rho, max=c) * log_pi_taken * (q_opc - vd)
-            + th.clamp(1.0 - c / rho_sampled, min=0.0) * (q_tilde_sampled.detach() - vd) * dist.log_prob(sampled).sum(-1)
+            # eq. 16's bias correction, averaged over the k draws of a'
+            + sum(
+                th.clamp(1.0 - c / rho_sampled[j], min=0.0) * (q_tilde_sampled[j].detach() - vd) * dist.log_prob(a).sum(-1)
+                for j, a in enumerate(sampled)
+            )
+            / len(sampled)
             + model.ent_coef * dist.entropy().sum(-1)
         )
         g = th.autograd.grad(objective.sum(), phi)[0]
@@ -343,17 +349,23 @@ def _coverage(batches: list[TrajectorySamples]) -> dict[str, int]:
 
 
 CASES = [
-    pytest.param(False, True, "statistics", id="discrete"),
-    pytest.param(False, True, "probabilities", id="discrete-probabilities"),
-    pytest.param(True, True, "statistics", id="gaussian-learned-std"),
-    pytest.param(True, False, "statistics", id="gaussian-fixed-std"),
+    pytest.param(False, True, "statistics", 1, id="discrete"),
+    pytest.param(False, True, "probabilities", 1, id="discrete-probabilities"),
+    pytest.param(True, True, "statistics", 1, id="gaussian-learned-std"),
+    pytest.param(True, False, "statistics", 1, id="gaussian-fixed-std"),
+    pytest.param(True, True, "statistics", 3, id="gaussian-3-correction-samples"),
 ]
 
 
-@pytest.mark.parametrize("continuous, learn_std, trust_region_space", CASES)
+@pytest.mark.parametrize("continuous, learn_std, trust_region_space, n_correction_samples", CASES)
 @pytest.mark.parametrize("trust_region", [True, False])
 def test_train_gradients_match_the_reference(
-    continuous: bool, learn_std: bool, trust_region_space: str, trust_region: bool, monkeypatch: pytest.MonkeyPatch
+    continuous: bool,
+    learn_std: bool,
+    trust_region_space: str,
+    n_correction_samples: int,
+    trust_region: bool,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """
     Every update of a ``train()`` call (the on-policy segment, then replayed ones) has the gradient of the paper's
@@ -362,7 +374,12 @@ def test_train_gradients_match_the_reference(
     k = grad KL[avg || pi] (eq. 12), and the critic loss (eq. 14 with min(1, rho) for the Box value head).
     """
     model = make_model(
-        continuous, learn_std, trust_region=trust_region, trust_region_space=trust_region_space, replay_ratio=0.0
+        continuous,
+        learn_std,
+        trust_region=trust_region,
+        trust_region_space=trust_region_space,
+        replay_ratio=0.0,
+        n_correction_samples=n_correction_samples,
     )
     model.learn(120)
     _perturb(model)
