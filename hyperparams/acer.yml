@@ -135,7 +135,8 @@ LunarLanderContinuous-v3:
 # 0). A 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
 # docs/benchmarks/README.md) found no better constant setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at
 # 300k. With normalize: true (and the constant rate) seed 0 scored 2870. With the decay started from 6e-4 (lin_6e-4)
-# seeds 0 and 1 scored 1916 and 4965; with batch_size 32, seed 0 scored 4746.
+# seeds 0 and 1 scored 1916 and 4965; with batch_size 32, seed 0 scored 4746; with replay_ratio 16, 5666; with
+# n_correction_samples 5 the training return stalled near 1200 (seed 0, stopped at 145k steps).
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
