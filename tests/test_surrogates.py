@@ -305,3 +305,12 @@ def test_continuous_degenerate_gaussians_are_finite(dtype: th.dtype) -> None:
             grad = th.autograd.grad((surrogate.truncated + surrogate.correction).sum(), phi)[0]
             for tensor in (surrogate.truncated, surrogate.correction, surrogate.truncated_weight, grad):
                 assert th.isfinite(tensor).all()
+
+
+def test_continuous_sampled_arguments_of_the_wrong_rank_raise() -> None:
+    """Reference: the sampled log-densities are (N,) or (k, N); (k, m, N) names the argument and the shape it got."""
+    n = 4
+    taken = th.zeros(n, dtype=th.float64)
+    wrong = th.zeros(2, 3, n, dtype=th.float64)
+    with pytest.raises(ValueError, match=r"log_prob_sampled .*\(2, 3, 4\)"):
+        continuous_policy_surrogate(taken, taken, taken, wrong, wrong, wrong, taken, 1.0)
