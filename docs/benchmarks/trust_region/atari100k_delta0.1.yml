@@ -1,0 +1,25 @@
+# The atari entry of hyperparams/acer_atari100k.yml (the trust region on the probability vector) with delta = 0.1
+# instead of 1, every other setting as the entry has it. With delta = 1 the projection binds on 4-8% of the states and
+# the KL to the average policy is about half of what it is without the trust region. Does a ten times tighter region
+# bind more, hold the policy nearer its average, and change the score?
+# Answered on seed 0 (docs/benchmarks/trust_region.md): it binds on 38% of the states against 8%, the KL to the average
+# is 0.65x the entry's, the entropy stays higher (0.81 against 0.68 at the end) and the score is lower: 14.6 against
+# 20.6 (12.6 without the trust region). The entry keeps delta = 1.
+atari:
+  batch_size: 16
+  buffer_size: 100000
+  ent_coef: 0.01
+  env_wrapper:
+  - stable_baselines3.common.atari_wrappers.AtariWrapper
+  frame_stack: 4
+  gamma: 0.99
+  learning_rate: 0.00025
+  n_envs: 4
+  n_steps: 20
+  n_timesteps: 100000.0
+  policy: CnnPolicy
+  replay_ratio: 8
+  replay_start: 1600
+  trust_region: true
+  trust_region_space: probabilities
+  trust_region_delta: 0.1
