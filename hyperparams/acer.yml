@@ -131,8 +131,8 @@ LunarLanderContinuous-v3:
 # is 3e5 because the schedule runs over the whole budget): final eval 6177 (seed 0), 5578 (seed 1) and 5277 (seed 2),
 # 5677 +- 374. With the constant 3e-4: 6297, 3309 and 3760, 4455 +- 1315; with the constant rate and the trust region:
 # 4442, 3066 and 3397, 3635 +- 586 (it bound on 22-24% of the states); with the learned std from -0.5, the trust region
-# and the constant rate: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 (seed
-# 0). A 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
+# and the constant rate: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 and 8221
+# (seeds 0-1). A 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
 # docs/benchmarks/README.md) found no better constant setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at
 # 300k. With normalize: true (and the constant rate) seed 0 scored 2870. With the decay started from 6e-4 (lin_6e-4)
 # seeds 0 and 1 scored 1916 and 4965; with batch_size 32, seed 0 scored 4746; with replay_ratio 16, 5666; with
