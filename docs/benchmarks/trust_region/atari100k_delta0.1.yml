@@ -2,9 +2,9 @@
 # instead of 1, every other setting as the entry has it. With delta = 1 the projection binds on 4-8% of the states and
 # the KL to the average policy is about half of what it is without the trust region. Does a ten times tighter region
 # bind more, hold the policy nearer its average, and change the score?
-# Answered on seed 0 (docs/benchmarks/trust_region.md): it binds on 38% of the states against 8%, the KL to the average
-# is 0.65x the entry's, the entropy stays higher (0.81 against 0.68 at the end) and the score is lower: 14.6 against
-# 20.6 (12.6 without the trust region). The entry keeps delta = 1.
+# Answered on Breakout, seeds 0-2 (docs/benchmarks/trust_region.md): it binds on 39% of the states against 8%, the KL
+# to the average is 0.74x the entry's, and the score does not follow: 17.1 against 18.7 (15.4 without the trust
+# region; per seed 14.6 / 20.6 / 16.1, not significant). The entry keeps delta = 1.
 atari:
   batch_size: 16
   buffer_size: 100000
