@@ -28,10 +28,10 @@ atari:
   replay_ratio: 8
   replay_start: 1600
   # the trust region on the probability vector (the paper's parametrisation): on the logits with delta = 1 it never
-  # bound on Breakout in 12k steps; on the probabilities it binds on 4-8% of the states (docs/benchmarks/trust_region.md)
-  # and on Breakout at 100k steps ACER scores 18.7 with it and 15.4 without, over 3 seeds; on Qbert 271.7 with it and
-  # 359.2 without (3 seeds; the last 10 training games 493 with it and 388 without); with delta = 0.1 it binds on 39%
-  # of the states on Breakout and scores 17.1 (3 seeds; 18.7 with delta = 1)
+  # bound on Breakout in 12k steps; on the probabilities it binds on 4-8% of the states
+  # (docs/benchmarks/trust_region.md) and on Breakout at 100k steps ACER scores 18.7 with it and 15.4 without, over 3
+  # seeds; on Qbert 271.7 with it and 359.2 without (3 seeds; the last 10 training games 493 with it and 388 without);
+  # with delta = 0.1 it binds on 39% of the states on Breakout and scores 17.1 (3 seeds; 18.7 with delta = 1)
   trust_region_space: probabilities
   learning_rate: !!float 2.5e-4
   gamma: 0.99
