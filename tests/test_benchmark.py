@@ -55,6 +55,12 @@ def benchmark() -> ModuleType:
 
 
 @pytest.fixture(scope="module")
+def benchmark_run() -> ModuleType:
+    """``scripts/benchmark_run.py``, one run of ``scripts/benchmark.py``."""
+    return _script_module("benchmark_run")
+
+
+@pytest.fixture(scope="module")
 def benchmark_report() -> ModuleType:
     """``scripts/benchmark_report.py``, the tables and plots of ``scripts/benchmark.py``."""
     return _script_module("benchmark_report")
@@ -121,15 +127,15 @@ Pendulum-v1:
     ids=["acer-CartPole", "acer-Pendulum", "acer-scheduled", "ppo-CartPole", "a2c-Pendulum"],
 )
 def test_benchmark_builds_the_zoo_model(
-    benchmark: ModuleType, tmp_path: Path, algo: str, env_id: str, yml: str | None
+    benchmark_run: ModuleType, tmp_path: Path, algo: str, env_id: str, yml: str | None
 ) -> None:
     """The benchmark's model of an entry is the one rl-zoo3's ExperimentManager builds: hyperparameters, envs, weights."""
     acer_yml = ACER_YML
     if yml is not None:
         acer_yml = tmp_path / "acer.yml"
         acer_yml.write_text(yml)
-    spec = benchmark.RunSpec(env_id, algo, 3, 500, None, 1, "cpu", str(acer_yml))
-    manager, model, command = benchmark.build(spec, tmp_path / "benchmark")
+    spec = benchmark_run.RunSpec(env_id, algo, 3, 500, None, 1, "cpu", str(acer_yml))
+    manager, model, command = benchmark_run.build(spec, tmp_path / "benchmark")
     expected = _zoo_model(algo, env_id, acer_yml if algo == "acer" else None, 3, 500, tmp_path / "zoo")
     assert type(model) is type(expected) and hyperparameters(model) == hyperparameters(expected)
     assert _wrappers(model.env) == _wrappers(expected.env) and model.env.num_envs == expected.env.num_envs
@@ -146,30 +152,32 @@ def test_benchmark_builds_the_zoo_model(
         assert hyperparameters(model)["gamma"] == entry["gamma"] and model.n_envs == entry["n_envs"]
 
 
-def test_peer_v4_entry_for_v5_env(benchmark: ModuleType, tmp_path: Path) -> None:
+def test_peer_v4_entry_for_v5_env(benchmark_run: ModuleType, tmp_path: Path) -> None:
     """A peer's -v4 entry serves a -v5 env through a hyperparameter file with the entry under the -v5 name."""
-    spec = benchmark.RunSpec("HalfCheetah-v5", "ppo", 0, 1000, None, 1, "cpu", str(ACER_YML))
-    conf_file = benchmark._conf_file(spec, tmp_path)
+    spec = benchmark_run.RunSpec("HalfCheetah-v5", "ppo", 0, 1000, None, 1, "cpu", str(ACER_YML))
+    conf_file = benchmark_run._conf_file(spec, tmp_path)
     assert conf_file is not None and conf_file.parent == tmp_path
-    assert yaml.safe_load(conf_file.read_text()) == {"HalfCheetah-v5": benchmark.raw_hyperparams("ppo", "HalfCheetah-v4", "")}
-    assert benchmark.zoo_command(spec, conf_file)[-2:] == ["--conf-file", str(conf_file)]
-    acer = benchmark.RunSpec("CartPole-v1", "acer", 0, 1000, None, 1, "cpu", str(ACER_YML))
-    assert benchmark._conf_file(acer, tmp_path) is None  # the zoo finds the entry: no file of its own
-    assert benchmark.zoo_command(acer)[-2:] == ["--conf-file", str(ACER_YML)]
+    assert yaml.safe_load(conf_file.read_text()) == {
+        "HalfCheetah-v5": benchmark_run.raw_hyperparams("ppo", "HalfCheetah-v4", "")
+    }
+    assert benchmark_run.zoo_command(spec, conf_file)[-2:] == ["--conf-file", str(conf_file)]
+    acer = benchmark_run.RunSpec("CartPole-v1", "acer", 0, 1000, None, 1, "cpu", str(ACER_YML))
+    assert benchmark_run._conf_file(acer, tmp_path) is None  # the zoo finds the entry: no file of its own
+    assert benchmark_run.zoo_command(acer)[-2:] == ["--conf-file", str(ACER_YML)]
 
 
-def test_peer_yml_replaces_the_zoo_file(benchmark: ModuleType, tmp_path: Path) -> None:
+def test_peer_yml_replaces_the_zoo_file(benchmark: ModuleType, benchmark_run: ModuleType, tmp_path: Path) -> None:
     """``--peer-yml`` gives a peer its own file: the model is built from that file's entry, and its command says so."""
     peer_yml = tmp_path / "dqn.yml"
     peer_yml.write_text("CartPole-v1:\n  policy: 'MlpPolicy'\n  learning_starts: 123\n  train_freq: 3\n  n_timesteps: 1000\n")
     args = benchmark.parse_args(["--envs", "CartPole-v1", "--algos", "dqn", "--seeds", "0", "--peer-yml", f"dqn={peer_yml}"])
     (spec,) = benchmark.plan_runs(args)
     assert spec.peer_yml == str(peer_yml)
-    _, model, command = benchmark.build(spec, tmp_path / "benchmark")
+    _, model, command = benchmark_run.build(spec, tmp_path / "benchmark")
     assert model.learning_starts == 123 and model.train_freq.frequency == 3  # the zoo's CartPole entry has 1000 and 256
     assert command[-2:] == ["--conf-file", str(peer_yml)]
     (zoo_spec,) = benchmark.plan_runs(benchmark.parse_args(["--envs", "CartPole-v1", "--algos", "dqn", "--seeds", "0"]))
-    assert zoo_spec.peer_yml is None and benchmark.raw_hyperparams("dqn", "CartPole-v1", "")["learning_starts"] != 123
+    assert zoo_spec.peer_yml is None and benchmark_run.raw_hyperparams("dqn", "CartPole-v1", "")["learning_starts"] != 123
 
 
 def test_atari100k_protocol_peers(benchmark: ModuleType) -> None:
@@ -257,7 +265,7 @@ def test_benchmark_smoke(tmp_path: Path) -> None:
     assert "Breakout" in (tmp_path / "atari" / "atari100k.md").read_text()
 
 
-def test_diagnostics_callback_records_every_train_call(benchmark: ModuleType, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_diagnostics_callback_records_every_train_call(benchmark_run: ModuleType, monkeypatch: pytest.MonkeyPatch) -> None:
     """
     Reference: the ``train/`` values in the logger at the end of each ``ACER.train()`` call, captured by a spy on
     ``train``. The callback must see each call once, with those values, and the summary must be their statistics.
@@ -282,7 +290,7 @@ def test_diagnostics_callback_records_every_train_call(benchmark: ModuleType, mo
         logged.append({k[len("train/") :]: float(v) for k, v in model.logger.name_to_value.items() if k.startswith("train/")})
 
     monkeypatch.setattr(model, "train", spy)
-    callback = benchmark.DiagnosticsCallback()
+    callback = benchmark_run.DiagnosticsCallback()
     model.learn(300, callback=callback)
     # the last call's values are read at the next step, which a learn() ending on a train() never takes
     assert len(logged) == 300 // 5 and len(callback.steps) == len(logged) - 1
@@ -291,7 +299,7 @@ def test_diagnostics_callback_records_every_train_call(benchmark: ModuleType, mo
         assert callback.values[key] == [values[key] for values in logged[:-1]], key
     active = np.array(callback.values["trust_region_active"])
     assert ((0.0 <= active) & (active <= 1.0)).all() and active.max() > 0.0  # delta = 1e-3 binds
-    summary = benchmark.summarise_diagnostics(callback.values, bins=4)["trust_region_active"]
+    summary = benchmark_run.summarise_diagnostics(callback.values, bins=4)["trust_region_active"]
     assert summary["mean"] == pytest.approx(active.mean()) and summary["nonzero"] == pytest.approx(np.mean(active != 0))
     assert summary["final"] == pytest.approx(active[-(active.size // 10) :].mean())
     assert summary["binned"] == pytest.approx([part.mean() for part in np.array_split(active, 4)], abs=1e-6)
@@ -348,28 +356,28 @@ def test_env_table_without_threshold(benchmark_report: ModuleType) -> None:
 
 
 @pytest.mark.parametrize("algo", ["acer", "a2c"])
-def test_saved_models_evaluate_as_they_did(benchmark: ModuleType, tmp_path: Path, algo: str) -> None:
+def test_saved_models_evaluate_as_they_did(benchmark_run: ModuleType, tmp_path: Path, algo: str) -> None:
     """--save-models keeps what the evaluation needs: the same greedy episodes again, VecNormalize statistics included."""
     acer_yml = tmp_path / "acer.yml"
     acer_yml.write_text(SCHEDULED_ACER_YML.replace("1e4", "6e2"))  # normalised observations, a wrapper
-    spec = benchmark.RunSpec(
+    spec = benchmark_run.RunSpec(
         "Pendulum-v1", algo, 1, 600, None, 2, "cpu", str(acer_yml), stochastic_eval=True, save_dir=str(tmp_path / "models")
     )
-    record = benchmark.run_one(spec)
+    record = benchmark_run.run_one(spec)
     assert "error" not in record, record["error"]
     folder = Path(record["model_dir"])
     assert folder == tmp_path / "models" / f"Pendulum-v1_{algo}_seed1"
     assert (folder / "model.zip").is_file() and (folder / "vecnormalize.pkl").is_file()
     acer_yml.unlink()  # the folder carries its own copy of ACER's hyperparameters, and may be moved
     folder = folder.rename(tmp_path / "moved")
-    again = benchmark.evaluate_saved(folder, None, stochastic_eval=True, device="cpu")
+    again = benchmark_run.evaluate_saved(folder, None, stochastic_eval=True, device="cpu")
     assert again["eval_episodes"] == 2 and (again["env"], again["algo"], again["seed"]) == ("Pendulum-v1", algo, 1)
     assert again["eval_mean"] == pytest.approx(record["eval_mean"], rel=1e-6)
     assert again["eval_std"] == pytest.approx(record["eval_std"], rel=1e-6)
     assert np.isfinite(again["eval_stochastic_mean"]) and again["eval_stochastic_std"] >= 0.0
     # without the training statistics the normalised observations differ, and so do the episodes
     (folder / "vecnormalize.pkl").unlink()
-    assert benchmark.evaluate_saved(folder, 1, stochastic_eval=False, device="cpu")["eval_mean"] != pytest.approx(
+    assert benchmark_run.evaluate_saved(folder, 1, stochastic_eval=False, device="cpu")["eval_mean"] != pytest.approx(
         record["eval_mean"], rel=1e-3
     )
 
