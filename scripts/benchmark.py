@@ -58,6 +58,8 @@ from benchmark_report import plot_env, report  # noqa: E402
 from benchmark_run import RunSpec, evaluate_saved, incompatibility, raw_hyperparams, run_one, yaml_path  # noqa: E402
 from benchmark_throughput import throughput  # noqa: E402
 
+import sb3_acer.zoo  # noqa: E402, F401  (adds ACER to the zoo's ALGOS, which --algos and --peer-yml read)
+
 DEFAULT_THRESHOLDS = {
     "CartPole-v1": 475.0,
     "Pendulum-v1": -250.0,

@@ -55,9 +55,9 @@ def benchmark() -> ModuleType:
 
 
 @pytest.fixture(scope="module")
-def benchmark_run() -> ModuleType:
-    """``scripts/benchmark_run.py``, one run of ``scripts/benchmark.py``."""
-    return _script_module("benchmark_run")
+def benchmark_run(benchmark: ModuleType) -> ModuleType:
+    """``scripts/benchmark_run.py``, one run of ``scripts/benchmark.py``: the module that script imported."""
+    return sys.modules[benchmark.run_one.__module__]
 
 
 @pytest.fixture(scope="module")
