@@ -137,7 +137,8 @@ LunarLanderContinuous-v3:
 # 300k. With normalize: true (and the constant rate) seed 0 scored 2870. With the decay started from 6e-4 (lin_6e-4)
 # seeds 0 and 1 scored 1916 and 4965; with batch_size 32, seed 0 scored 4746; with replay_ratio 16, 5666; with
 # n_correction_samples 5 the training return stalled near 1200 (seed 0, stopped at 145k steps); with buffer_size
-# 50000, seeds 0 and 1 scored 1455 and 4896.
+# 50000, seeds 0 and 1 scored 1455 and 4896. With advantage_net_arch=[256, 256], seeds 0 and 1 scored 7402 and 6351
+# (seed 2 not run yet), at 1.33x the CPU time per update.
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
