@@ -125,20 +125,21 @@ LunarLanderContinuous-v3:
   ent_coef: 0.001
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-0.5)"
 
-# Tuned lightly (the trust region on and off, then the learning rate's schedule, 3 seeds each; the other MuJoCo entries
-# share the settings under `<<:` and keep the trust region). scripts/benchmark.py protocol, 300k steps, fixed std 0.3
-# (learn_std=False, log_std_init=-1.2), no trust region, the learning rate decayed linearly from 3e-4 to 0 (n_timesteps
-# is 3e5 because the schedule runs over the whole budget): final eval 6177 (seed 0), 5578 (seed 1) and 5277 (seed 2),
-# 5677 +- 374. With the constant 3e-4: 6297, 3309 and 3760, 4455 +- 1315; with the constant rate and the trust region:
-# 4442, 3066 and 3397, 3635 +- 586 (it bound on 22-24% of the states); with the learned std from -0.5, the trust region
-# and the constant rate: 2859 +- 1730. PPO with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 and 8221
-# (seeds 0-1). A 20-trial Optuna study at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation;
-# docs/benchmarks/README.md) found no better constant setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at
-# 300k. With normalize: true (and the constant rate) seed 0 scored 2870. With the decay started from 6e-4 (lin_6e-4)
-# seeds 0 and 1 scored 1916 and 4965; with batch_size 32, seed 0 scored 4746; with replay_ratio 16, 5666; with
-# n_correction_samples 5 the training return stalled near 1200 (seed 0, stopped at 145k steps); with buffer_size
-# 50000, seeds 0 and 1 scored 1455 and 4896. With advantage_net_arch=[256, 256], seeds 0 and 1 scored 7402 and 6351
-# (seed 2 not run yet), at 1.33x the CPU time per update.
+# Tuned lightly (the trust region on and off, the learning rate's schedule, then the advantage head, 3 seeds each; the
+# other MuJoCo entries share the settings under `<<:`, set their own policy_kwargs and keep the trust region).
+# scripts/benchmark.py protocol, 300k steps, fixed std 0.3 (learn_std=False, log_std_init=-1.2), no trust region, the
+# learning rate decayed linearly from 3e-4 to 0 (n_timesteps is 3e5 because the schedule runs over the whole budget),
+# two hidden layers in the advantage head: final eval 7402 (seed 0), 6351 (seed 1) and 5997 (seed 2), 6583 +- 597.
+# With advantage_net_arch=[256]: 6177, 5578 and 5277, 5677 +- 374; with that head and the constant 3e-4: 6297, 3309
+# and 3760, 4455 +- 1315; with the constant rate and the trust region: 4442, 3066 and 3397, 3635 +- 586 (it bound on
+# 22-24% of the states); with the learned std from -0.5, the trust region and the constant rate: 2859 +- 1730. PPO
+# with the zoo HalfCheetah-v4 settings 4264 +- 277 (3 seeds), SAC 8054 and 8221 (seeds 0-1). A 20-trial Optuna study
+# at 60k steps (learning rate, std, c, delta, average decay, q_coef, activation; docs/benchmarks/README.md) found no
+# better constant setting; its runner-up (lr 2.3e-5, fixed std 1.35) scored 1929 at 300k. With one hidden layer in the
+# head: normalize: true (and the constant rate) scored 2870 on seed 0; the decay started from 6e-4 (lin_6e-4) 1916
+# and 4965 on seeds 0 and 1; batch_size 32 4746 (seed 0); replay_ratio 16 5666 (seed 0); n_correction_samples 5
+# stalled near 1200 (seed 0, stopped at 145k steps); buffer_size 50000 1455 and 4896 (seeds 0 and 1). The second
+# layer costs 1.33x the CPU time per replayed update.
 HalfCheetah-v5:
   <<: &mujoco-defaults
     n_envs: 2
@@ -153,8 +154,8 @@ HalfCheetah-v5:
     ent_coef: 0.001
     learning_rate: lin_3e-4
     truncation_clip: 5.0
-    policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256], log_std_init=-1.2, learn_std=False)"
   trust_region: false
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), advantage_net_arch=[256, 256], log_std_init=-1.2, learn_std=False)"
 
 # Tuned lightly (the learning rate's schedule, 3 seeds each; a fixed std also tried, 1 seed), from a starting point
 # picked at 50k steps (1 seed: final eval 1212 with normalize: true and log_std_init=-1.0, 507 with the shared

@@ -5,11 +5,11 @@
 # mean of A over the SDN samples: the action enters the critic only through the advantage head, one hidden layer of
 # 256 on (critic latent, action), where SAC's critics have two on (observation, action). Does a deeper advantage head
 # close part of the gap to SAC (8137 over 2 seeds)?
-# Answered on seeds 0 and 1: yes, on both. 7402 and 6351, against 6177 and 5578 with one hidden layer on the same
-# seeds (mean 6877, 0.85x SAC, against 5878); ahead in training at every 25k mark from 50k steps (75k: 3393 and 3396
-# against 1930 and 1138), Q^ret 446 and 431 against 334 and 329, the truncated weight and the KL close to the entry's.
-# A replayed update takes 1.33x the CPU time of the entry's. Seed 2 decides whether the entry takes it: the goal of
-# 0.75x SAC over three seeds needs 4556 or more from it.
+# Answered on seeds 0-2: yes, on each. 7402, 6351 and 5997 (6583 +- 597, 0.81x SAC), against 6177, 5578 and 5277
+# with one hidden layer on the same seeds (5677 +- 374, 0.70x); ahead in training at every 25k mark from 50k steps
+# on each seed (75k: 3393, 3396 and 3850 against 1930, 1138 and 3615), Q^ret 446, 431 and 411 against 334, 329 and
+# 375, the truncated weight and the KL close to the entry's. A replayed update takes 1.33x the CPU time of the
+# entry's. The entry now has this head; this file stays as the one the runs used.
 HalfCheetah-v5:
   n_envs: 2
   n_timesteps: !!float 3e5
