@@ -173,7 +173,8 @@ Hopper-v5:
 # rewards, log_std_init=-1.0, the learning rate decayed linearly from 3e-4 to 0; n_timesteps is 3e5 because the
 # schedule runs over the whole budget). scripts/benchmark.py protocol, 300k steps: final eval 3982 (seed 0), 2321
 # (seed 1) and 4333 (seed 2), 3545 +- 877. With the constant 3e-4: 1738, 2743 and 3292, 2591 +- 644. PPO with the zoo
-# Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0).
+# Walker2d-v4 settings, 3 seeds: 1120 +- 342; SAC with the zoo settings 4045 (seed 0). With HalfCheetah-v5's
+# advantage_net_arch=[256, 256]: 891 (seed 0).
 Walker2d-v5:
   <<: *mujoco-defaults
   normalize: true
