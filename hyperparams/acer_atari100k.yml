@@ -32,7 +32,8 @@ atari:
   # (docs/benchmarks/trust_region.md) and on Breakout at 100k steps ACER scores 18.7 with it and 15.4 without, over 3
   # seeds; on Qbert 271.7 with it and 359.2 without (3 seeds; the last 10 training games 493 with it and 388 without);
   # with delta = 0.1 it binds on 39% of the states on Breakout and scores 17.1 (3 seeds; 18.7 with delta = 1), and on
-  # Qbert (seed 0 only) 441.7 against 216.7 with delta = 1 on that seed, its training games ending lower (470 vs 570)
+  # Qbert 485.6 against 271.7 (3 seeds, ahead on each); over the two games delta = 1 has the higher mean
+  # human-normalised score (0.299 against 0.279), so it stays
   trust_region_space: probabilities
   learning_rate: !!float 2.5e-4
   gamma: 0.99
