@@ -4,9 +4,9 @@
 # minibatches of 64 instead of 256: each transition is still trained on 4 times, and the policy takes 4 times as many
 # optimiser steps per env step (16 per 256 transitions against 16 per 1024). Untuned.
 # The question: is ACER ahead of PPO at 100k steps only because the zoo's PPO settings are made for 10M?
-# Answered on seed 0 of Pong, Breakout, Boxing and Qbert (docs/benchmarks/atari100k.md): no. Greedy -20.3, 3.0,
-# -42.5 and 125.0, against the zoo entry's seed 0 -21.0, 2.1, -28.2 and 250.0 and ACER's 3-seed means -19.4, 18.7,
-# -3.3 and 271.7. MsPacman was not run to the end.
+# Answered on seed 0 of the five games (docs/benchmarks/atari100k.md): no. Greedy -20.3, 3.0, -42.5, 60.0 and
+# 125.0 (Pong, Breakout, Boxing, MsPacman, Qbert), against the zoo entry's seed 0 -21.0, 2.1, -28.2, 210.0 and
+# 250.0 and ACER's 3-seed means -19.4, 18.7, -3.3, 349.8 and 271.7.
 #
 #   python scripts/benchmark.py --protocol atari100k --algos ppo --seeds 0 --workers 1 --stochastic-eval \
 #       --peer-yml ppo=docs/benchmarks/atari100k/peers/ppo_more_updates.yml --out runs/ppo_more_updates_s0
