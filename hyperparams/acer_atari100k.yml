@@ -7,13 +7,14 @@
 #
 # Updates per env step: (1 + 8) / (4 * 20) = 0.11, each on 16 segments of 20 steps; replay memory: 100k steps of 7.1 KB,
 # 0.7 GB. Untuned (ent_coef 0.001 and learning_rate 7.5e-4 were tried on Pong; batch 4 with replay ratio 32 and n_steps
-# 5 on Breakout, which scored 12.7 and 17.3 against 20.6 on seed 0: none better). Measured on the five games of the
-# protocol (docs/benchmarks/atari100k.md), 30 full games per run, mean over the seeds run: Breakout 18.7 (seeds 0-2:
-# 20.6, 14.2, 21.2; human-normalised 0.590; PPO with the zoo's atari entry, 3 seeds: 3.4; DQN with
-# hyperparams/dqn_atari100k.yml, seed 0: 25.6), Boxing -3.3 (seeds 0-2: 0.7, -8.6, -1.9; -0.280; PPO -33.4), Pong -19.4
-# (seeds 0-2: -20.7, -16.4, -21.0; 0.038; PPO -21.0; DQN, seed 0: -10.8), MsPacman 349.8 (seeds 0-2: 396.0, 295.3,
-# 358.0; 0.006; PPO 196.7), Qbert 271.7 (seeds 0-2: 216.7, 323.3, 275.0; 0.008; PPO 175.0); mean of the five 0.073. With
-# actions sampled from the policy, seeds 1-2 score a mean of 0.168 (PPO, seeds 1-2: 0.016).
+# 5 on Breakout, which scored 12.7 and 17.3 against 20.6 on seed 0; n_steps 5 on Pong, seed 0: -5.9 against -20.7, the
+# one trial ahead, not yet run on the other three games). Measured on the five games of the protocol
+# (docs/benchmarks/atari100k.md), 30 full games per run, mean over the seeds run: Breakout 18.7 (seeds 0-2: 20.6, 14.2,
+# 21.2; human-normalised 0.590; PPO with the zoo's atari entry, 3 seeds: 3.4; DQN with hyperparams/dqn_atari100k.yml,
+# seed 0: 25.6), Boxing -3.3 (seeds 0-2: 0.7, -8.6, -1.9; -0.280; PPO -33.4), Pong -19.4 (seeds 0-2: -20.7, -16.4,
+# -21.0; 0.038; PPO -21.0; DQN, seed 0: -10.8), MsPacman 349.8 (seeds 0-2: 396.0, 295.3, 358.0; 0.006; PPO 196.7), Qbert
+# 271.7 (seeds 0-2: 216.7, 323.3, 275.0; 0.008; PPO 175.0); mean of the five 0.073. With actions sampled from the
+# policy, seeds 1-2 score a mean of 0.168 (PPO, seeds 1-2: 0.016).
 
 atari:
   env_wrapper:
