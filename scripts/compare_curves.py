@@ -1,0 +1,113 @@
+"""
+Learning curves of two or more settings of one algorithm, side by side, from ``scripts/benchmark.py``'s run records:
+one panel per env, each setting's mean over the seeds that every setting has run on that env, with a min-max band.
+Where ``scripts/benchmark.py``'s own plots put one algorithm against its peers, this puts one trial against another
+(a YAML entry against a tuning file, say), on the same seeds::
+
+    python scripts/compare_curves.py --out curves.png \\
+        --runs "n_steps 20=docs/benchmarks/atari100k/*_acer_s*_runs.jsonl" \\
+               "n_steps 5=docs/benchmarks/atari100k/tuning/*_nsteps5_s*_runs.jsonl"
+
+Each ``--runs`` is ``LABEL=GLOB`` (quote it: the script expands the glob, relative to the working directory).
+"""
+
+import argparse
+import glob
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from benchmark_report import WINDOW, smoothed_curves
+
+#: a setting's runs, by (env id, seed)
+Runs = dict[tuple[str, int], dict[str, Any]]
+
+
+def load_setting(spec: str) -> tuple[str, Runs]:
+    """
+    :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``
+    :return: the label and its runs (the records without an ``error``)
+    """
+    label, sep, pattern = spec.partition("=")
+    if not sep or not label or not pattern:
+        raise ValueError(f"--runs {spec!r}: expected LABEL=GLOB")
+    paths = sorted(glob.glob(pattern))
+    if not paths:
+        raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
+    runs: Runs = {}
+    for path in paths:
+        for line in Path(path).read_text().splitlines():
+            record = json.loads(line) if line.strip() else {}
+            if not record or "error" in record:
+                continue
+            key = (record["env"], int(record["seed"]))
+            if key in runs:
+                raise ValueError(f"--runs {spec!r}: {key[0]} seed {key[1]} appears more than once; it would count twice")
+            runs[key] = record
+    return label, runs
+
+
+def shared_seeds(settings: list[Runs]) -> dict[str, list[int]]:
+    """
+    :param settings: each setting's runs
+    :return: per env (in the first setting's order), the seeds that every setting has run on it; envs with none left out
+    """
+    envs = list(dict.fromkeys(env for env, _ in settings[0]))
+    seeds = {env: sorted(set.intersection(*({s for e, s in runs if e == env} for runs in settings))) for env in envs}
+    return {env: env_seeds for env, env_seeds in seeds.items() if env_seeds}
+
+
+def plot(labels: list[str], settings: list[Runs], path: Path) -> dict[str, list[int]]:
+    """
+    Write the figure.
+
+    :param labels: one per setting
+    :param settings: each setting's runs
+    :param path: where the PNG goes
+    :return: the envs plotted and their seeds
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = shared_seeds(settings)
+    if not panels:
+        raise ValueError(f"the settings {labels} have no (env, seed) run in common")
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), squeeze=False)
+    for ax, (env, seeds) in zip(axes[0], panels.items()):
+        for index, (label, runs) in enumerate(zip(labels, settings)):
+            env_runs = [runs[env, seed] for seed in seeds]
+            grid = np.linspace(0, max(r["budget"] for r in env_runs), 200)
+            curves = smoothed_curves(env_runs, grid)  # (n_seeds, 200)
+            keep = ~np.isnan(curves).any(axis=0)
+            ax.plot(grid[keep], curves[:, keep].mean(axis=0), color=f"C{index}", label=f"{label} (n={len(seeds)})")
+            ax.fill_between(grid[keep], curves[:, keep].min(axis=0), curves[:, keep].max(axis=0), color=f"C{index}", alpha=0.2)
+        ax.set(title=env, xlabel="env steps")
+        ax.legend(loc="best", fontsize=8)
+    axes[0][0].set_ylabel(f"training return (mean of last {WINDOW} episodes)")
+    fig.suptitle("mean over the seeds every setting has run, min-max band")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return panels
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", nargs="+", required=True, help="LABEL=GLOB, two or more")
+    parser.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    args = parser.parse_args(argv)
+    if len(args.runs) < 2:
+        raise ValueError(f"--runs {args.runs}: give two or more settings to compare")
+    labels, settings = zip(*(load_setting(spec) for spec in args.runs))
+    panels = plot(list(labels), list(settings), args.out)
+    print(f"wrote {args.out}: " + "; ".join(f"{env} seeds {seeds}" for env, seeds in panels.items()))
+
+
+if __name__ == "__main__":
+    main()
