@@ -54,7 +54,7 @@ for folder in (ROOT, Path(__file__).resolve().parent):  # a checkout works witho
     if str(folder) not in sys.path:
         sys.path.insert(0, str(folder))
 
-from benchmark_report import plot_env, report  # noqa: E402
+from benchmark_report import plot_env, read_records, report  # noqa: E402
 from benchmark_run import RunSpec, evaluate_saved, incompatibility, raw_hyperparams, run_one, yaml_path  # noqa: E402
 from benchmark_throughput import throughput  # noqa: E402
 
@@ -177,7 +177,7 @@ def load_records(args: argparse.Namespace) -> list[dict[str, Any]]:
     :param args: the parsed command line
     :return: the matching run records
     """
-    records = [json.loads(line) for path in args.from_jsonl for line in path.read_text().splitlines() if line.strip()]
+    records = read_records(args.from_jsonl)
     records = [
         r
         for r in records

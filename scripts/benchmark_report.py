@@ -5,6 +5,7 @@ learning-curve plots. Pure functions of the JSONL records: ``--from-jsonl`` rebu
 """
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -161,6 +162,19 @@ def smoothed_curves(runs: list[dict[str, Any]], grid: np.ndarray) -> np.ndarray:
     return curves
 
 
+def read_records(paths: list[Path]) -> list[dict[str, Any]]:
+    """The run records of ``scripts/benchmark.py``'s JSONL files, in order (blank lines skipped)."""
+    return [json.loads(line) for path in paths for line in path.read_text().splitlines() if line.strip()]
+
+
+def plot_band(ax: Any, runs: list[dict[str, Any]], grid: np.ndarray, color: str, label: str) -> None:
+    """On ``ax``: the runs' mean smoothed training return over ``grid`` and its min-max band (where every run has one)."""
+    curves = smoothed_curves(runs, grid)  # (n_runs, grid.size)
+    keep = ~np.isnan(curves).any(axis=0)
+    ax.plot(grid[keep], curves[:, keep].mean(axis=0), color=color, label=f"{label} (n={len(runs)})")
+    ax.fill_between(grid[keep], curves[:, keep].min(axis=0), curves[:, keep].max(axis=0), color=color, alpha=0.2)
+
+
 def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Path) -> None:
     """Learning curves: one panel per peer with ACER against it (mean over seeds, min-max band)."""
     import matplotlib
@@ -175,11 +189,7 @@ def plot_env(env_id: str, runs: list[dict[str, Any]], algos: list[str], path: Pa
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), sharey=True, squeeze=False)
     for ax, panel in zip(axes[0], panels):
         for algo in panel:
-            curves = smoothed_curves([r for r in runs if r["algo"] == algo], grid)
-            keep = ~np.isnan(curves).any(axis=0)
-            color = f"C{algos.index(algo)}"
-            ax.plot(grid[keep], curves[:, keep].mean(axis=0), color=color, label=f"{algo} (n={len(curves)})")
-            ax.fill_between(grid[keep], curves[:, keep].min(axis=0), curves[:, keep].max(axis=0), color=color, alpha=0.2)
+            plot_band(ax, [r for r in runs if r["algo"] == algo], grid, f"C{algos.index(algo)}", algo)
         if runs[0]["threshold"] is not None:
             ax.axhline(runs[0]["threshold"], color="grey", linestyle="--", linewidth=1)
         ax.set(title=" vs ".join(panel), xlabel="env steps", xlim=(0, grid[-1]))

@@ -13,7 +13,6 @@ Each ``--runs`` is ``LABEL=GLOB`` (quote it: the script expands the glob, relati
 
 import argparse
 import glob
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from benchmark_report import WINDOW, smoothed_curves
+from benchmark_report import WINDOW, plot_band, read_records
 
 #: a setting's runs, by (env id, seed)
 Runs = dict[tuple[str, int], dict[str, Any]]
@@ -39,15 +38,13 @@ def load_setting(spec: str) -> tuple[str, Runs]:
     if not paths:
         raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
     runs: Runs = {}
-    for path in paths:
-        for line in Path(path).read_text().splitlines():
-            record = json.loads(line) if line.strip() else {}
-            if not record or "error" in record:
-                continue
-            key = (record["env"], int(record["seed"]))
-            if key in runs:
-                raise ValueError(f"--runs {spec!r}: {key[0]} seed {key[1]} appears more than once; it would count twice")
-            runs[key] = record
+    for record in read_records([Path(path) for path in paths]):
+        if "error" in record:  # a failed run: nothing to plot
+            continue
+        key = (record["env"], int(record["seed"]))
+        if key in runs:
+            raise ValueError(f"--runs {spec!r}: {key[0]} seed {key[1]} appears more than once; it would count twice")
+        runs[key] = record
     return label, runs
 
 
@@ -80,14 +77,10 @@ def plot(labels: list[str], settings: list[Runs], path: Path) -> dict[str, list[
         raise ValueError(f"the settings {labels} have no (env, seed) run in common")
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), squeeze=False)
     for ax, (env, seeds) in zip(axes[0], panels.items()):
+        grid = np.linspace(0, max(runs[env, seed]["budget"] for runs in settings for seed in seeds), 200)
         for index, (label, runs) in enumerate(zip(labels, settings)):
-            env_runs = [runs[env, seed] for seed in seeds]
-            grid = np.linspace(0, max(r["budget"] for r in env_runs), 200)
-            curves = smoothed_curves(env_runs, grid)  # (n_seeds, 200)
-            keep = ~np.isnan(curves).any(axis=0)
-            ax.plot(grid[keep], curves[:, keep].mean(axis=0), color=f"C{index}", label=f"{label} (n={len(seeds)})")
-            ax.fill_between(grid[keep], curves[:, keep].min(axis=0), curves[:, keep].max(axis=0), color=f"C{index}", alpha=0.2)
-        ax.set(title=env, xlabel="env steps")
+            plot_band(ax, [runs[env, seed] for seed in seeds], grid, f"C{index}", label)
+        ax.set(title=env, xlabel="env steps", xlim=(0, grid[-1]))
         ax.legend(loc="best", fontsize=8)
     axes[0][0].set_ylabel(f"training return (mean of last {WINDOW} episodes)")
     fig.suptitle("mean over the seeds every setting has run, min-max band")

@@ -21,7 +21,7 @@ def write(path: Path, records: list[dict]) -> None:
     path.write_text("".join(json.dumps(r) + "\n" for r in records))
 
 
-def test_plots_the_seeds_every_setting_has_run(tmp_path: Path) -> None:
+def test_plots_the_seeds_every_setting_has_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # setting a: Pong seeds 0-2, Breakout seed 0, Boxing seed 1 and a failed Qbert seed 0;
     # setting b: Pong seeds 1-2, Breakout seed 0, Qbert seed 0
     failed = {"env": "Qbert", "seed": 0, "error": "x"}
@@ -32,11 +32,8 @@ def test_plots_the_seeds_every_setting_has_run(tmp_path: Path) -> None:
     out = tmp_path / "curves.png"
     compare_curves.main(["--runs", f"a={tmp_path}/a_*.jsonl", f"b={tmp_path}/b.jsonl", "--out", str(out)])
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    settings = [
-        compare_curves.load_setting(f"a={tmp_path}/a_*.jsonl")[1],
-        compare_curves.load_setting(f"b={tmp_path}/b.jsonl")[1],
-    ]
-    assert compare_curves.shared_seeds(settings) == {"Pong": [1, 2], "Breakout": [0]}  # Boxing: only a; Qbert: a's failed
+    # the panels, in a's order: Boxing has only a's run, Qbert only a failed one in a
+    assert capsys.readouterr().out == f"wrote {out}: Pong seeds [1, 2]; Breakout seeds [0]\n"
 
 
 def test_bad_input_names_the_offending_value(tmp_path: Path) -> None:
