@@ -6,13 +6,11 @@
 #       --env-kwargs max_num_frames_per_episode:108000
 #
 # Updates per env step: (1 + 8) / (4 * 20) = 0.11, each on 16 segments of 20 steps; replay memory: 100k steps of 7.1 KB,
-# 0.7 GB. Untuned (ent_coef 0.001 and learning_rate 7.5e-4 were tried on Pong; batch 4 with replay ratio 32 on Breakout,
-# 12.7 against 20.6 on seed 0; n_steps 5, docs/benchmarks/atari100k/tuning/acer_nsteps5.yml, the one trial ahead: on
-# Pong, seeds 0-2, -12.1 against -19.4; on seed 0 of the five games 0.208 human-normalised against 0.144; ahead on Pong
-# and Qbert on every seed run (Qbert, seeds 0-1: 506.7 against 270.0), behind on Breakout on every seed (seeds 0-2:
-# 14.0 against 18.7), level on Boxing and MsPacman, seed 0). Measured on the five games of the protocol
-# (docs/benchmarks/atari100k.md), 30 full games per run, mean over the seeds run: Breakout 18.7 (seeds 0-2: 20.6, 14.2,
-# 21.2; human-normalised 0.590; PPO with the zoo's atari entry, 3 seeds: 3.4; DQN with hyperparams/dqn_atari100k.yml,
+# 0.7 GB. Untuned: the settings tried against it and their scores are in docs/benchmarks/atari100k.md ("Tuning: what
+# was tried"); of them n_steps 5 (docs/benchmarks/atari100k/tuning/acer_nsteps5.yml) is ahead on every seed run of Pong
+# and Qbert and behind on every seed of Breakout, and the entry keeps n_steps 20. Measured on the five games of the
+# protocol, 30 full games per run, mean over the seeds run: Breakout 18.7 (seeds 0-2: 20.6, 14.2, 21.2;
+# human-normalised 0.590; PPO with the zoo's atari entry, 3 seeds: 3.4; DQN with hyperparams/dqn_atari100k.yml,
 # seed 0: 25.6), Boxing -3.3 (seeds 0-2: 0.7, -8.6, -1.9; -0.280; PPO -33.4), Pong -19.4 (seeds 0-2: -20.7, -16.4,
 # -21.0; 0.038; PPO -21.0; DQN, seed 0: -10.8), MsPacman 349.8 (seeds 0-2: 396.0, 295.3, 358.0; 0.006; PPO 196.7), Qbert
 # 271.7 (seeds 0-2: 216.7, 323.3, 275.0; 0.008; PPO 175.0); mean of the five 0.073. With actions sampled from the
