@@ -12,6 +12,12 @@ bootstrap confidence intervals (runs resampled within each game), as rliable rep
 
     python scripts/atari100k.py runs/atari100k/runs.jsonl            # the table, from the benchmark's JSONL
 
+Two settings of one algorithm (a YAML entry against a tuning file, say) are told apart with ``--runs LABEL=GLOB``,
+which names each glob's runs LABEL in place of their algorithm; ``--seeds`` keeps the seeds every setting has run::
+
+    python scripts/atari100k.py --seeds 0 1 --runs "n_steps 20=docs/benchmarks/atari100k/*_acer_s*_runs.jsonl" \\
+        "n_steps 5=docs/benchmarks/atari100k/tuning/*_nsteps5_s*_runs.jsonl"
+
 The protocol's score is the greedy one (``eval_mean``: the most probable action). Runs made with ``--stochastic-eval``
 also carry ``eval_stochastic_mean`` (actions sampled from the policy, as the RL Zoo evaluates Atari policies); where
 some algorithm has it on every game, the report adds a second table from it.
@@ -20,12 +26,14 @@ Notation: ``scores`` is ``(n_runs, n_games)``, one row per seed, in the order of
 """
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from benchmark_report import load_setting, read_records
 
 #: the games, their ``NoFrameskip-v4`` ids
 GAMES = ("Pong", "Breakout", "Boxing", "MsPacman", "Qbert")
@@ -191,9 +199,24 @@ def _sampled_table(records: list[dict], algos: list[str], games: tuple[str, ...]
     return ["", title, "", header, _separator(len(games) + 5), *rows]
 
 
+def labelled_records(spec: str) -> list[dict]:
+    """
+    :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``
+    :return: their runs (the records without an ``error``), with ``algo`` set to LABEL
+    """
+    label, runs = load_setting(spec)
+    return [{**record, "algo": label} for record in runs.values()]
+
+
 def report(records: list[dict]) -> str:
     """A markdown report: raw and human-normalised scores per game, and the aggregates with their 95% CIs."""
     records = [r for r in records if "error" not in r]
+    seen: set[tuple[str, str, int]] = set()
+    for record in records:
+        key = (record["algo"], record["env"], int(record["seed"]))
+        if key in seen:
+            raise ValueError(f"{key[0]} on {key[1]} seed {key[2]} appears more than once; it would count twice")
+        seen.add(key)
     algos = list(dict.fromkeys(r["algo"] for r in records))
     games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
     header_row = "| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |"
@@ -215,9 +238,19 @@ def report(records: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("jsonl", nargs="+", type=Path, help="run records written by scripts/benchmark.py")
+    parser.add_argument("jsonl", nargs="*", type=Path, help="run records written by scripts/benchmark.py")
+    parser.add_argument(
+        "--runs", nargs="+", default=[], metavar="LABEL=GLOB", help="the runs of these files, named LABEL (a setting)"
+    )
+    parser.add_argument("--seeds", nargs="+", type=int, help="only the runs of these seeds")
     args = parser.parse_args(argv)
-    records = [json.loads(line) for path in args.jsonl for line in path.read_text().splitlines() if line.strip()]
+    records = read_records(args.jsonl) + [record for spec in args.runs for record in labelled_records(spec)]
+    if not records:
+        raise ValueError("no run records: give JSONL files or --runs LABEL=GLOB")
+    if args.seeds is not None:
+        records = [record for record in records if int(record["seed"]) in args.seeds]
+        if not records:
+            raise ValueError(f"--seeds {args.seeds}: no run of these seeds")
     sys.stdout.write(report(records))
 
 

@@ -5,6 +5,7 @@ learning-curve plots. Pure functions of the JSONL records: ``--from-jsonl`` rebu
 """
 
 import argparse
+import glob
 import json
 import sys
 from pathlib import Path
@@ -165,6 +166,32 @@ def smoothed_curves(runs: list[dict[str, Any]], grid: np.ndarray) -> np.ndarray:
 def read_records(paths: list[Path]) -> list[dict[str, Any]]:
     """The run records of ``scripts/benchmark.py``'s JSONL files, in order (blank lines skipped)."""
     return [json.loads(line) for path in paths for line in path.read_text().splitlines() if line.strip()]
+
+
+#: a setting's runs, by (env id, seed)
+Runs = dict[tuple[str, int], dict[str, Any]]
+
+
+def load_setting(spec: str) -> tuple[str, Runs]:
+    """
+    :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``
+    :return: the label and its runs (the records without an ``error``)
+    """
+    label, sep, pattern = spec.partition("=")
+    if not sep or not label or not pattern:
+        raise ValueError(f"--runs {spec!r}: expected LABEL=GLOB")
+    paths = sorted(glob.glob(pattern))
+    if not paths:
+        raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
+    runs: Runs = {}
+    for record in read_records([Path(path) for path in paths]):
+        if "error" in record:  # a failed run: nothing to plot or score
+            continue
+        key = (record["env"], int(record["seed"]))
+        if key in runs:
+            raise ValueError(f"--runs {spec!r}: {key[0]} seed {key[1]} appears more than once; it would count twice")
+        runs[key] = record
+    return label, runs
 
 
 def plot_band(ax: Any, runs: list[dict[str, Any]], grid: np.ndarray, color: str, label: str) -> None:

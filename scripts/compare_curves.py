@@ -12,40 +12,13 @@ Each ``--runs`` is ``LABEL=GLOB`` (quote it: the script expands the glob, relati
 """
 
 import argparse
-import glob
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from benchmark_report import WINDOW, plot_band, read_records
-
-#: a setting's runs, by (env id, seed)
-Runs = dict[tuple[str, int], dict[str, Any]]
-
-
-def load_setting(spec: str) -> tuple[str, Runs]:
-    """
-    :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``
-    :return: the label and its runs (the records without an ``error``)
-    """
-    label, sep, pattern = spec.partition("=")
-    if not sep or not label or not pattern:
-        raise ValueError(f"--runs {spec!r}: expected LABEL=GLOB")
-    paths = sorted(glob.glob(pattern))
-    if not paths:
-        raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
-    runs: Runs = {}
-    for record in read_records([Path(path) for path in paths]):
-        if "error" in record:  # a failed run: nothing to plot
-            continue
-        key = (record["env"], int(record["seed"]))
-        if key in runs:
-            raise ValueError(f"--runs {spec!r}: {key[0]} seed {key[1]} appears more than once; it would count twice")
-        runs[key] = record
-    return label, runs
+from benchmark_report import WINDOW, Runs, load_setting, plot_band
 
 
 def shared_seeds(settings: list[Runs]) -> dict[str, list[int]]:

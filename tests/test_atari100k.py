@@ -1,6 +1,7 @@
 """The Atari 100k scores: human normalisation, IQM, stratified bootstrap CIs, the report (against hand-computed values)."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -111,3 +112,45 @@ def test_report_keeps_a_peer_run_on_some_games_out_of_the_aggregates() -> None:
     assert "Not in the aggregates (no seed run on every game): dqn." in aggregate_part
     assert "| dqn | raw | - | 30.5 (1) | - | - | - | |" in every_seed_part
     assert "| dqn | human-normalised | - | 1.000 | - | - | - | - |" in every_seed_part
+
+
+def write_runs(path: Path, algo: str, level: str, seeds: tuple[int, ...]) -> None:
+    """Runs of ``algo`` on every game at the random or the human score (human-normalised 0 or 1)."""
+    scores = atari100k.RANDOM_SCORES if level == "random" else atari100k.HUMAN_SCORES
+    runs = [
+        {"env": f"{g}NoFrameskip-v4", "algo": algo, "seed": s, "eval_mean": scores[g]} for g in atari100k.GAMES for s in seeds
+    ]
+    path.write_text("".join(json.dumps(run) + "\n" for run in runs))
+
+
+def test_runs_compares_two_settings_of_one_algorithm_on_the_same_seeds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """
+    Both settings are ``acer`` in their records. "long" plays at random on seeds 0 and 2 and at human level on seed 1;
+    "short" at human level on seeds 0 and 1. On seeds 0-1 "long" scores 0.5 on every game (mean, median and IQM 0.5),
+    "short" 1.0; over every seed "long" scores 1/3.
+    """
+    write_runs(tmp_path / "long_random.jsonl", "acer", "random", (0, 2))
+    write_runs(tmp_path / "long_human.jsonl", "acer", "human", (1,))
+    write_runs(tmp_path / "short.jsonl", "acer", "human", (0, 1))
+    settings = ["--runs", f"long={tmp_path}/long_*.jsonl", f"short={tmp_path}/short.jsonl"]
+    atari100k.main([*settings, "--seeds", "0", "1"])
+    text = capsys.readouterr().out
+    assert "| long | 2 | 0.500 | 0.500 | 0.500 | 0.500 | 0.500 | 0.500 [" in text
+    assert "| short | 2 | 1.000 | 1.000 | 1.000 | 1.000 | 1.000 | 1.000 [1.000, 1.000] |" in text
+    assert "| acer |" not in text
+    atari100k.main(settings)
+    assert "| long | 3 | 0.333 | 0.333 |" in capsys.readouterr().out
+
+
+def test_bad_run_records_name_the_offending_value(tmp_path: Path) -> None:
+    write_runs(tmp_path / "a.jsonl", "acer", "random", (0,))
+    with pytest.raises(ValueError, match="acer on PongNoFrameskip-v4 seed 0 appears more than once"):
+        atari100k.main([str(tmp_path / "a.jsonl"), str(tmp_path / "a.jsonl")])
+    with pytest.raises(ValueError, match="no run records"):
+        atari100k.main([])
+    with pytest.raises(ValueError, match="--seeds \\[7\\]"):
+        atari100k.main([str(tmp_path / "a.jsonl"), "--seeds", "7"])
+    with pytest.raises(ValueError, match="no file matches"):
+        atari100k.main(["--runs", f"a={tmp_path}/missing*.jsonl"])
