@@ -1,5 +1,5 @@
-# The atari entry of hyperparams/acer_atari100k.yml with a tenth of its entropy bonus (ent_coef 0.001 instead of
-# 0.01), every other setting as the entry has it. On Pong the entry's policy stays at the entropy of uniform play
+# The first atari entry (n_steps 20, tuning/acer_nsteps20.yml) with a tenth of its entropy bonus (ent_coef 0.001 instead
+# of 0.01), every other setting as the entry has it. On Pong the entry's policy stays at the entropy of uniform play
 # (1.77 of 1.79) for the whole 100k steps: is the bonus holding it there?
 atari:
   env_wrapper:

@@ -1,7 +1,7 @@
-# The atari entry of hyperparams/acer_atari100k.yml with three times its learning rate (7.5e-4 instead of 2.5e-4),
-# every other setting as the entry has it. On Pong the entry's policy barely moves from uniform play in 100k steps
-# (entropy 1.74 of 1.79, KL to the average policy 0.002, gradient norm 0.3, far below the clip at 10): are its steps
-# too small?
+# The first atari entry (n_steps 20, tuning/acer_nsteps20.yml) with three times its learning rate (7.5e-4 instead of
+# 2.5e-4), every other setting as the entry has it. On Pong the entry's policy barely moves from uniform play in 100k
+# steps (entropy 1.74 of 1.79, KL to the average policy 0.002, gradient norm 0.3, far below the clip at 10): are its
+# steps too small?
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
