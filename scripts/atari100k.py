@@ -13,7 +13,8 @@ bootstrap confidence intervals (runs resampled within each game), as rliable rep
     python scripts/atari100k.py runs/atari100k/runs.jsonl            # the table, from the benchmark's JSONL
 
 Two settings of one algorithm (a YAML entry against a tuning file, say) are told apart with ``--runs LABEL=GLOB``,
-which names each glob's runs LABEL in place of their algorithm; ``--seeds`` keeps the seeds every setting has run::
+which names each glob's runs LABEL in place of their algorithm; ``--seeds`` keeps the runs of the seeds given (for a
+fair comparison, seeds that every setting has run)::
 
     python scripts/atari100k.py --seeds 0 1 --runs "n_steps 20=docs/benchmarks/atari100k/*_acer_s*_runs.jsonl" \\
         "n_steps 5=docs/benchmarks/atari100k/tuning/*_nsteps5_s*_runs.jsonl"
