@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from benchmark_report import load_setting, read_records
+from benchmark_report import load_setting, read_records, repeated_run
 
 #: the games, their ``NoFrameskip-v4`` ids
 GAMES = ("Pong", "Breakout", "Boxing", "MsPacman", "Qbert")
@@ -212,12 +212,9 @@ def labelled_records(spec: str) -> list[dict]:
 def report(records: list[dict]) -> str:
     """A markdown report: raw and human-normalised scores per game, and the aggregates with their 95% CIs."""
     records = [r for r in records if "error" not in r]
-    seen: set[tuple[str, str, int]] = set()
-    for record in records:
-        key = (record["algo"], record["env"], int(record["seed"]))
-        if key in seen:
-            raise ValueError(f"{key[0]} on {key[1]} seed {key[2]} appears more than once; it would count twice")
-        seen.add(key)
+    repeated = repeated_run(records, ("algo", "env", "seed"))
+    if repeated is not None:
+        raise ValueError(f"{repeated[0]} on {repeated[1]} seed {repeated[2]} appears more than once; it would count twice")
     algos = list(dict.fromkeys(r["algo"] for r in records))
     games = tuple(game for game in GAMES if any(game_of(r["env"]) == game for r in records))
     header_row = "| algo | seeds | " + " | ".join(games) + " | mean | median | IQM |"

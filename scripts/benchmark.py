@@ -54,7 +54,7 @@ for folder in (ROOT, Path(__file__).resolve().parent):  # a checkout works witho
     if str(folder) not in sys.path:
         sys.path.insert(0, str(folder))
 
-from benchmark_report import plot_env, read_records, report  # noqa: E402
+from benchmark_report import plot_env, read_records, repeated_run, report  # noqa: E402
 from benchmark_run import RunSpec, evaluate_saved, incompatibility, raw_hyperparams, run_one, yaml_path  # noqa: E402
 from benchmark_throughput import throughput  # noqa: E402
 
@@ -188,10 +188,9 @@ def load_records(args: argparse.Namespace) -> list[dict[str, Any]]:
     if not records:
         files = ", ".join(str(path) for path in args.from_jsonl)
         raise ValueError(f"--from-jsonl: no run with --envs {args.envs} --algos {args.algos} --seeds {args.seeds} in {files}")
-    keys = [(r["env"], r["algo"], r["seed"]) for r in records]
-    repeated = sorted({key for key in keys if keys.count(key) > 1})
-    if repeated:
-        raise ValueError(f"--from-jsonl: (env, algo, seed) {repeated[0]} appears more than once; it would count twice")
+    repeated = repeated_run(records, ("env", "algo", "seed"))
+    if repeated is not None:
+        raise ValueError(f"--from-jsonl: (env, algo, seed) {repeated} appears more than once; it would count twice")
     args.envs = args.envs or list(dict.fromkeys(r["env"] for r in records))
     args.algos = args.algos or sorted(dict.fromkeys(r["algo"] for r in records), key=lambda algo: algo != "acer")
     return records

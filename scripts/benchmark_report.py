@@ -168,6 +168,21 @@ def read_records(paths: list[Path]) -> list[dict[str, Any]]:
     return [json.loads(line) for path in paths for line in path.read_text().splitlines() if line.strip()]
 
 
+def repeated_run(records: list[dict[str, Any]], fields: tuple[str, ...]) -> tuple[Any, ...] | None:
+    """
+    :param records: run records
+    :param fields: the fields that name a run, e.g. ``("env", "algo", "seed")``
+    :return: the values of ``fields`` of the first run that appears a second time (it would count twice), or None
+    """
+    seen: set[tuple[Any, ...]] = set()
+    for record in records:
+        key = tuple(record[field] for field in fields)
+        if key in seen:
+            return key
+        seen.add(key)
+    return None
+
+
 #: a setting's runs, by (env id, seed)
 Runs = dict[tuple[str, int], dict[str, Any]]
 
@@ -183,15 +198,11 @@ def load_setting(spec: str) -> tuple[str, Runs]:
     paths = sorted(glob.glob(pattern))
     if not paths:
         raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
-    runs: Runs = {}
-    for record in read_records([Path(path) for path in paths]):
-        if "error" in record:  # a failed run: nothing to plot or score
-            continue
-        key = (record["env"], int(record["seed"]))
-        if key in runs:
-            raise ValueError(f"--runs {spec!r}: {key[0]} seed {key[1]} appears more than once; it would count twice")
-        runs[key] = record
-    return label, runs
+    records = [r for r in read_records([Path(path) for path in paths]) if "error" not in r]  # failed runs: nothing to use
+    repeated = repeated_run(records, ("env", "seed"))
+    if repeated is not None:
+        raise ValueError(f"--runs {spec!r}: {repeated[0]} seed {repeated[1]} appears more than once; it would count twice")
+    return label, {(r["env"], int(r["seed"])): r for r in records}
 
 
 def plot_band(ax: Any, runs: list[dict[str, Any]], grid: np.ndarray, color: str, label: str) -> None:
