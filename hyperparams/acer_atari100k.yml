@@ -8,11 +8,11 @@
 # Updates per env step: (1 + 8) / (4 * 5) = 0.45, each on 16 segments of 5 steps; replay memory: 100k steps of 7.1 KB,
 # 0.7 GB. Tuned by hand (docs/benchmarks/atari100k.md, "Tuning: what was tried"): n_steps 5 replaced the first entry's
 # 20 (docs/benchmarks/atari100k/tuning/acer_nsteps20.yml). Measured on the five games of the protocol, 30 full games
-# per run, greedy, mean over the seeds run: Pong -12.1 (seeds 0-2; human-normalised 0.243), Breakout 14.0 (seeds 0-2;
-# 0.426), Boxing 5.1 (seeds 0-1; 0.419), MsPacman 432.3 (seeds 0-1; 0.019), Qbert 506.7 (seeds 0-1; 0.026). Over
-# seeds 0-1, which every game has: mean 0.247 [0.151, 0.343], IQM 0.185 [0.095, 0.304] (n_steps 20 on the same seeds:
-# 0.057 and 0.033). PPO with the zoo's atari entry, 3 seeds: Pong -21.0, Breakout 3.4, Boxing -33.4, MsPacman 196.7,
-# Qbert 175.0; DQN with hyperparams/dqn_atari100k.yml, seed 0: Pong -10.8, Breakout 25.6.
+# per run, greedy, mean over seeds 0-2: Pong -12.1 (human-normalised 0.243), Breakout 14.0 (0.426), Boxing 3.2
+# (0.258), MsPacman 727.1 (0.063), Qbert 436.1 (0.020); over the five, mean 0.202 [0.122, 0.303], IQM 0.148
+# [0.076, 0.251] (n_steps 20 on the same seeds: 0.073 and 0.024). PPO with the zoo's atari entry, same seeds: Pong
+# -21.0, Breakout 3.4, Boxing -33.4, MsPacman 196.7, Qbert 175.0; DQN with hyperparams/dqn_atari100k.yml, seed 0:
+# Pong -10.8, Breakout 25.6.
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
