@@ -136,6 +136,23 @@ def zoo_command(spec: RunSpec, conf_file: str | Path | None = None) -> list[str]
     return command + ([] if conf_file is None else ["--conf-file", str(conf_file)])
 
 
+def from_root(command: list[str], root: Path = ROOT) -> list[str]:
+    """
+    A command line as it is typed at the repository's root, where its ``python scripts/train.py`` runs: an argument
+    that is an absolute path inside ``root`` becomes relative to it, so that a record does not carry the folder of the
+    checkout that made it. Other arguments (a run's own file in a temporary folder, say) are kept as they are.
+
+    :param command: the arguments
+    :param root: the repository's root
+    :return: the arguments, paths inside ``root`` relative to it
+    """
+    paths = [Path(argument) for argument in command]
+    return [
+        str(path.relative_to(root)) if path.is_absolute() and path.is_relative_to(root) else argument
+        for argument, path in zip(command, paths)
+    ]
+
+
 def _conf_file(spec: RunSpec, folder: Path) -> Path | None:
     """
     The hyperparameter file of a run: None where the zoo finds the entry itself; a peer's ``--peer-yml``; for a peer's
@@ -285,7 +302,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             budget=spec.timesteps,
             n_envs=manager.n_envs,
             hyperparams=raw,
-            zoo_command="python scripts/train.py " + shlex.join(command),
+            zoo_command="python scripts/train.py " + shlex.join(from_root(command)),
             eval_episodes=spec.eval_episodes,
             eval_mean=eval_mean,
             eval_std=eval_std,

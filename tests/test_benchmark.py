@@ -166,6 +166,18 @@ def test_peer_v4_entry_for_v5_env(benchmark_run: ModuleType, tmp_path: Path) -> 
     assert benchmark_run.zoo_command(acer)[-2:] == ["--conf-file", str(ACER_YML)]
 
 
+def test_recorded_command_is_relative_to_the_root(benchmark_run: ModuleType, tmp_path: Path) -> None:
+    """A record's command names the repository's files from its root, and keeps every other argument as it is."""
+    root = tmp_path / "checkout"
+    command = ["--env", "PongNoFrameskip-v4", "--conf-file", str(root / "hyperparams" / "acer_atari100k.yml")]
+    command += ["--other", str(tmp_path / "run" / "ppo.yml"), "-n", "100000"]
+    assert benchmark_run.from_root(command, root) == [
+        "--env", "PongNoFrameskip-v4", "--conf-file", "hyperparams/acer_atari100k.yml",
+        "--other", str(tmp_path / "run" / "ppo.yml"), "-n", "100000",
+    ]  # fmt: skip
+    assert benchmark_run.from_root(["--conf-file", "hyperparams/acer.yml"], root) == ["--conf-file", "hyperparams/acer.yml"]
+
+
 def test_peer_yml_replaces_the_zoo_file(benchmark: ModuleType, benchmark_run: ModuleType, tmp_path: Path) -> None:
     """``--peer-yml`` gives a peer its own file: the model is built from that file's entry, and its command says so."""
     peer_yml = tmp_path / "dqn.yml"
