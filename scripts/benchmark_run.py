@@ -136,21 +136,17 @@ def zoo_command(spec: RunSpec, conf_file: str | Path | None = None) -> list[str]
     return command + ([] if conf_file is None else ["--conf-file", str(conf_file)])
 
 
-def from_root(command: list[str], root: Path = ROOT) -> list[str]:
+def from_root(command: list[str], root: Path) -> list[str]:
     """
     A command line as it is typed at the repository's root, where its ``python scripts/train.py`` runs: an argument
     that is an absolute path inside ``root`` becomes relative to it, so that a record does not carry the folder of the
     checkout that made it. Other arguments (a run's own file in a temporary folder, say) are kept as they are.
 
     :param command: the arguments
-    :param root: the repository's root
+    :param root: the repository's root (absolute: a relative argument is never inside it)
     :return: the arguments, paths inside ``root`` relative to it
     """
-    paths = [Path(argument) for argument in command]
-    return [
-        str(path.relative_to(root)) if path.is_absolute() and path.is_relative_to(root) else argument
-        for argument, path in zip(command, paths)
-    ]
+    return [str(Path(arg).relative_to(root)) if Path(arg).is_relative_to(root) else arg for arg in command]
 
 
 def _conf_file(spec: RunSpec, folder: Path) -> Path | None:
@@ -302,7 +298,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             budget=spec.timesteps,
             n_envs=manager.n_envs,
             hyperparams=raw,
-            zoo_command="python scripts/train.py " + shlex.join(from_root(command)),
+            zoo_command="python scripts/train.py " + shlex.join(from_root(command, ROOT)),
             eval_episodes=spec.eval_episodes,
             eval_mean=eval_mean,
             eval_std=eval_std,

@@ -368,8 +368,11 @@ def test_env_table_without_threshold(benchmark_report: ModuleType) -> None:
 
 
 @pytest.mark.parametrize("algo", ["acer", "a2c"])
-def test_saved_models_evaluate_as_they_did(benchmark_run: ModuleType, tmp_path: Path, algo: str) -> None:
+def test_saved_models_evaluate_as_they_did(
+    benchmark_run: ModuleType, tmp_path: Path, algo: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """--save-models keeps what the evaluation needs: the same greedy episodes again, VecNormalize statistics included."""
+    monkeypatch.setattr(benchmark_run, "ROOT", tmp_path)  # ACER's file below lies "inside the repository"
     acer_yml = tmp_path / "acer.yml"
     acer_yml.write_text(SCHEDULED_ACER_YML.replace("1e4", "6e2"))  # normalised observations, a wrapper
     spec = benchmark_run.RunSpec(
@@ -377,6 +380,8 @@ def test_saved_models_evaluate_as_they_did(benchmark_run: ModuleType, tmp_path: 
     )
     record = benchmark_run.run_one(spec)
     assert "error" not in record, record["error"]
+    # the record's command names a file of the repository from its root (a2c: the installed zoo's file, not named)
+    assert record["zoo_command"].endswith(" --conf-file acer.yml") == (algo == "acer")
     folder = Path(record["model_dir"])
     assert folder == tmp_path / "models" / f"Pendulum-v1_{algo}_seed1"
     assert (folder / "model.zip").is_file() and (folder / "vecnormalize.pkl").is_file()
