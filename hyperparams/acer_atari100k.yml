@@ -23,6 +23,8 @@ atari:
   n_steps: 5
   buffer_size: 100000
   batch_size: 16
+  # replay ratio 4 on Breakout, seed 0: 13.8 greedy against 17.3, a slower start and a broader policy
+  # (docs/benchmarks/atari100k/tuning/acer_rr4.yml)
   replay_ratio: 8
   replay_start: 1600
   # the trust region on the probability vector (the paper's parametrisation), measured with n_steps 20: on the logits

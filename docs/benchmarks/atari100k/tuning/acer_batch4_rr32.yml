@@ -2,7 +2,7 @@
 # replay ratio of 32 instead of 8, every other setting as the entry has it. Both replay the same number of states per
 # rollout (80 on-policy + 8 x 320 = 80 + 32 x 80 = 2,640), but this takes 33 optimiser steps per rollout instead of 9.
 # SB3's DQN with the data-efficient schedule (one update of 32 transitions per env step: about 98k updates) scored 25.6
-# on Breakout (seed 0), against the entry's 18.7 (seeds 0-2) with about 10.5k: is it the number of steps that ACER
+# on Breakout (seed 0), against the entry's 18.7 (seeds 0-2) with about 11k: is it the number of steps that ACER
 # lacks?
 atari:
   env_wrapper:
