@@ -12,7 +12,7 @@
 # (0.258), MsPacman 727.1 (0.063), Qbert 436.1 (0.020); over the five, mean 0.202 [0.122, 0.303], IQM 0.148
 # [0.076, 0.251] (n_steps 20 on the same seeds: 0.073 and 0.024). PPO with the zoo's atari entry, same seeds: Pong
 # -21.0, Breakout 3.4, Boxing -33.4, MsPacman 196.7, Qbert 175.0; DQN with hyperparams/dqn_atari100k.yml, seed 0:
-# Pong -10.8, Breakout 25.6, Boxing 3.0, MsPacman 1167.3 (Qbert not run).
+# Pong -10.8, Breakout 25.6, Boxing 3.0, MsPacman 1167.3, Qbert 729.2 (mean 0.305).
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
