@@ -29,6 +29,7 @@ from stable_baselines3.common.type_aliases import (
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_acer.augmentation import shift_batch, shifted_images
 from sb3_acer.buffers import (
     TensorObs,
     TrajectoryReplayBuffer,
@@ -112,6 +113,9 @@ class ACER(OffPolicyAlgorithm):
         take the exact sum over actions instead
     :param lstm_burn_in: LSTM policies: steps before each replayed segment unrolled without gradient from the stored
         state, to refresh it (R2D2's burn-in); 0 starts from the stored state itself
+    :param random_shift: DrQ's augmentation of image observations in replayed segments: each image shifted by up to
+        this many pixels on each axis, its border repeated (:mod:`sb3_acer.augmentation`); 0 (default) is none. The
+        on-policy update, acting and evaluation see the observations as they are
     :param action_noise: Not supported: ACER acts with its stochastic policy, which is the recorded mu
     :param replay_buffer_class: Replay buffer class (a ``TrajectoryReplayBuffer``); by default chosen from the
         observation space
@@ -158,6 +162,7 @@ class ACER(OffPolicyAlgorithm):
         n_sdn_samples: int = 5,
         n_correction_samples: int = 1,
         lstm_burn_in: int = 0,
+        random_shift: int = 0,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[TrajectoryReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -183,6 +188,7 @@ class ACER(OffPolicyAlgorithm):
             action_noise=action_noise,
             buffer_size=buffer_size,
             lstm_burn_in=lstm_burn_in,
+            random_shift=random_shift,
         )
         super().__init__(
             policy,
@@ -221,6 +227,7 @@ class ACER(OffPolicyAlgorithm):
         self.n_sdn_samples = n_sdn_samples
         self.n_correction_samples = n_correction_samples
         self.lstm_burn_in = lstm_burn_in
+        self.random_shift = random_shift
         if _init_setup_model:
             self._setup_model()
 
@@ -240,6 +247,7 @@ class ACER(OffPolicyAlgorithm):
             action_noise=self.action_noise,
             buffer_size=self.buffer_size,
             lstm_burn_in=self.lstm_burn_in,
+            random_shift=self.random_shift,
         )
         if not isinstance(self.action_space, (spaces.Discrete, spaces.Box)):
             raise ValueError(f"ACER supports Discrete and Box action spaces, got {self.action_space}")
@@ -248,6 +256,8 @@ class ACER(OffPolicyAlgorithm):
                 f"trust_region_space='probabilities' needs a Discrete action space, got {self.action_space} "
                 "(use 'statistics': the Gaussian's mean and log-std)"
             )
+        #: the image observations (key, or None for a Box space) and whether each is channel-first, for random_shift
+        self._image_layout = shifted_images(self.observation_space, self.random_shift)
         if self.buffer_size // self.n_envs < self.n_steps:
             raise ValueError(
                 f"buffer_size={self.buffer_size} holds {self.buffer_size // self.n_envs} steps per env, "
@@ -410,7 +420,8 @@ class ACER(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int) -> None:
         """
         One update on the segment just collected, then ``Poisson(replay_ratio)`` updates on
-        replayed segments once ``replay_start`` steps were collected (Algorithm 1).
+        replayed segments once ``replay_start`` steps were collected (Algorithm 1), their images shifted at random
+        with ``random_shift``.
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
@@ -423,7 +434,8 @@ class ACER(OffPolicyAlgorithm):
             and self.replay_buffer.can_sample(self.n_steps + burn_in)
         ):
             n_replayed = np.random.poisson(self.replay_ratio)
-            batches += [self.replay_buffer.sample(batch_size, env, self.n_steps, burn_in) for _ in range(n_replayed)]
+            replayed = [self.replay_buffer.sample(batch_size, env, self.n_steps, burn_in) for _ in range(n_replayed)]
+            batches += [shift_batch(batch, self._image_layout, self.random_shift) for batch in replayed]
         diagnostics = np.mean([self._update(batch) for batch in batches], axis=0)
         self._n_updates += len(batches)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -606,6 +618,7 @@ class ACER(OffPolicyAlgorithm):
             "_lstm_states",
             "_episode_starts",
             "_last_lstm_input",
+            "_image_layout",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

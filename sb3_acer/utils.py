@@ -47,6 +47,7 @@ def check_arguments(
     lstm_burn_in: int = 0,
     trust_region_space: str = "statistics",
     n_correction_samples: int = 1,
+    random_shift: int = 0,
 ) -> None:
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
@@ -60,6 +61,10 @@ def check_arguments(
         (
             isinstance(lstm_burn_in, (int, np.integer)) and lstm_burn_in >= 0,
             f"lstm_burn_in must be an integer >= 0, got {lstm_burn_in!r}",
+        ),
+        (
+            isinstance(random_shift, (int, np.integer)) and random_shift >= 0,
+            f"random_shift must be an integer >= 0 (pixels), got {random_shift!r}",
         ),
         (
             isinstance(buffer_size, (int, np.integer)) and buffer_size >= 1,

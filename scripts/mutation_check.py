@@ -3,9 +3,9 @@ Mutation check of ACER's update wiring: plant single-line breakages, one at a ti
 
 Every mutant below is a change an adversary would make to the update (a swapped argument, a dropped term, a wrong
 detach, sign or index, an off-by-one in a segment). Each is applied to a copy of the package in a temporary folder,
-then the wiring tests (``tests/test_wiring.py``, ``tests/test_recurrent.py``) run on it and, if they pass, the whole
-fast suite: a mutant is *caught* when some
-test fails. The check fails (exit code 1) if any mutant survives, and stops if the fast suite does not pass unmutated.
+then the wiring tests (``tests/test_wiring.py``, ``tests/test_recurrent.py``, ``tests/test_augmentation.py``) run on
+it and, if they pass, the whole fast suite: a mutant is *caught* when some test fails. The check fails (exit code 1)
+if any mutant survives, and stops if the fast suite does not pass unmutated.
 
     python scripts/mutation_check.py                 # every mutant, report in docs/mutation_report.md
     python scripts/mutation_check.py --only M03 M07  # some of them
@@ -24,7 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 #: the tests of what train() feeds each piece, run first on every mutant (then the whole fast suite if they pass)
-FIRST_STAGE = ["tests/test_wiring.py", "tests/test_recurrent.py"]
+FIRST_STAGE = ["tests/test_wiring.py", "tests/test_recurrent.py", "tests/test_augmentation.py"]
 
 
 @dataclass(frozen=True)
@@ -466,6 +466,42 @@ MUTANTS = [
         "q_taken, q_sampled = q_tilde[0], q_tilde[1:2]  # (T * B,), (k, T * B)",
         "eq. 16 with k draws of a': every draw weighted with Q~ of the first",
     ),
+    # ---------------------------------------------------------------- random_shift: DrQ's augmentation of the replay
+    Mutant(
+        "M61",
+        "sb3_acer/augmentation.py",
+        "    if pad == 0:\n        return batch",
+        "    if pad >= 0:\n        return batch",
+        "random_shift set but the replayed segments reach the networks unshifted",
+    ),
+    Mutant(
+        "M62",
+        "sb3_acer/acer.py",
+        "batches = [self.replay_buffer.latest(self.n_steps, env)]",
+        "batches = [shift_batch(self.replay_buffer.latest(self.n_steps, env), self._image_layout, self.random_shift)]",
+        "the on-policy segment shifted too (its rho is no longer 1)",
+    ),
+    Mutant(
+        "M63",
+        "sb3_acer/augmentation.py",
+        "        burn_in_observations=None if burn_in is None else shift_observations(burn_in, layout, pad),",
+        "        burn_in_observations=burn_in,",
+        "the LSTM burn-in steps of a replayed segment unshifted while its segment steps are shifted",
+    ),
+    Mutant(
+        "M64",
+        "sb3_acer/augmentation.py",
+        "    cols = (th.arange(width, device=images.device) + shifts[:, 1:]).clamp(0, width - 1)  # (N, W)",
+        "    cols = (th.arange(width, device=images.device) + shifts[:, :1]).clamp(0, width - 1)  # (N, W)",
+        "the row offset used for the columns too (shifts only along the diagonal)",
+    ),
+    Mutant(
+        "M65",
+        "sb3_acer/augmentation.py",
+        "    return th.randint(-pad, pad + 1, (n_images, 2), device=device)",
+        "    return th.randint(-pad, pad, (n_images, 2), device=device)",
+        "offsets drawn from [-pad, pad - 1]: the shift is biased",
+    ),
 ]
 
 
@@ -533,7 +569,8 @@ def main() -> int:
         "# Mutation check of the update's wiring",
         "",
         "`python scripts/mutation_check.py` (or `make mutation`) plants each breakage below, one at a time, in a copy of",
-        "the package, runs `tests/test_wiring.py` and `tests/test_recurrent.py` and, if they pass, the whole fast suite.",
+        "the package, runs `tests/test_wiring.py`, `tests/test_recurrent.py` and `tests/test_augmentation.py` and, if they",
+        "pass, the whole fast suite.",
         "A mutant is caught when a test",
         "fails; the first failing test is named.",
         "",

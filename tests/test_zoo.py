@@ -601,6 +601,25 @@ def test_sampler_tunes_lstm_hidden_size_for_lstm_policies() -> None:
     assert model.policy.lstm_hidden_size == 32
 
 
+def test_sampler_tunes_random_shift_for_image_policies() -> None:
+    """In a trial of a CnnPolicy or CnnLstmPolicy entry the sampler draws random_shift; for the others it does not."""
+    from sb3_acer import CnnPolicy
+    from sb3_acer.zoo import sampler
+
+    params = {"n_steps": 5, "batch_size": 8, "replay_ratio": 1, "buffer_size": 5000, "net_arch": "tiny"}
+    params.update(learning_rate=1e-3, truncation_clip=10.0, trust_region_delta=1.0, one_minus_average_decay=0.01)
+    params.update(ent_coef=0.01, q_coef=0.5, one_minus_gamma=0.01, activation_fn="tanh", lstm_hidden_size=32)
+    params.update(trust_region_space="statistics", random_shift=4)
+    drawn = {}
+    for policy in ("CnnPolicy", CnnPolicy, "CnnLstmPolicy", "MlpPolicy", "MultiInputPolicy", None):
+        sampler._trial_context.policy = policy
+        try:
+            drawn[policy] = sampler.sample_acer_params(optuna.trial.FixedTrial(params), 0, 8, {}).get("random_shift")
+        finally:
+            sampler._trial_context.policy = None
+    assert drawn == {"CnnPolicy": 4, CnnPolicy: 4, "CnnLstmPolicy": 4, "MlpPolicy": None, "MultiInputPolicy": None, None: None}
+
+
 #: A trial's values for a Box-action entry with a fixed std (no ent_coef: the sampler does not draw it there)
 FIXED_STD_TRIAL_PARAMS: dict[str, Any] = dict(
     n_steps=5,

@@ -52,8 +52,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     average-network decay ``alpha``, entropy (not for an entry with a fixed std, ``learn_std=False``, whose entropy
     does not depend on the policy) and Q coefficients, discount, network size and
     activation, (Box actions, ``n_actions > 0``) the initial log-std, (Discrete actions)
-    ``trust_region_space``, and (LSTM policies, in the manager of
-    :func:`zoo_train`) ``lstm_hidden_size``. ``n_envs`` is drawn by the
+    ``trust_region_space``, and, in the manager of :func:`zoo_train`, (LSTM policies) ``lstm_hidden_size`` and
+    (``CnnPolicy``, ``CnnLstmPolicy``) ``random_shift``. ``n_envs`` is drawn by the
     experiment manager that :func:`zoo_train` runs (see :func:`suggest_n_envs`); here it is given.
 
     Sampled ``policy_kwargs`` are merged into the ``policy_kwargs`` of the YAML entry when the
@@ -94,6 +94,8 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
         sampled["trust_region_space"] = trial.suggest_categorical("trust_region_space", ["statistics", "probabilities"])
     if _is_recurrent(getattr(_trial_context, "policy", None)):
         sampled["lstm_hidden_size"] = trial.suggest_categorical("lstm_hidden_size", [16, 32, 64, 128, 256])
+    if _is_cnn(getattr(_trial_context, "policy", None)):  # DrQ's augmentation of replayed images, in pixels
+        sampled["random_shift"] = trial.suggest_categorical("random_shift", [0, 2, 4])
 
     hyperparams = convert_acer_params(sampled)
     # Display the true values in the study
@@ -114,6 +116,15 @@ def _is_recurrent(policy: Any) -> bool:
 
         policy = ACER.policy_aliases.get(policy)
     return isinstance(policy, type) and issubclass(policy, ACERLstmPolicy)
+
+
+def _is_cnn(policy: Any) -> bool:
+    """Whether a YAML entry's ``policy`` (a name or a class) is ``CnnPolicy`` or ``CnnLstmPolicy`` (image policies)."""
+    from sb3_acer import CnnLstmPolicy, CnnPolicy
+
+    if isinstance(policy, str):
+        return policy in ("CnnPolicy", "CnnLstmPolicy")
+    return isinstance(policy, type) and issubclass(policy, (CnnPolicy, CnnLstmPolicy))
 
 
 def convert_acer_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
