@@ -38,3 +38,5 @@ atari:
   learning_rate: !!float 2.5e-4
   gamma: 0.99
   ent_coef: 0.01
+  # random_shift (DrQ's augmentation of replayed frames) stays 0: with 4 pixels, seed 0 scores 14.2 on Breakout and
+  # 495.0 on Qbert against 17.3 and 460.0, its policy broader on both (docs/benchmarks/atari100k/tuning/acer_shift4.yml)
