@@ -107,24 +107,29 @@ def sample_acer_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     return hyperparams
 
 
-def _is_recurrent(policy: Any) -> bool:
-    """Whether a YAML entry's ``policy`` (a name or a class) is one of ACER's LSTM policies."""
-    from sb3_acer.recurrent import ACERLstmPolicy
-
+def _policy_class(policy: Any) -> type | None:
+    """A YAML entry's ``policy`` as a class: one of ``ACER.policy_aliases`` by name, or the class itself; else None."""
     if isinstance(policy, str):
         from sb3_acer import ACER
 
         policy = ACER.policy_aliases.get(policy)
-    return isinstance(policy, type) and issubclass(policy, ACERLstmPolicy)
+    return policy if isinstance(policy, type) else None
+
+
+def _is_recurrent(policy: Any) -> bool:
+    """Whether a YAML entry's ``policy`` (a name or a class) is one of ACER's LSTM policies."""
+    from sb3_acer.recurrent import ACERLstmPolicy
+
+    policy_class = _policy_class(policy)
+    return policy_class is not None and issubclass(policy_class, ACERLstmPolicy)
 
 
 def _is_cnn(policy: Any) -> bool:
     """Whether a YAML entry's ``policy`` (a name or a class) is ``CnnPolicy`` or ``CnnLstmPolicy`` (image policies)."""
     from sb3_acer import CnnLstmPolicy, CnnPolicy
 
-    if isinstance(policy, str):
-        return policy in ("CnnPolicy", "CnnLstmPolicy")
-    return isinstance(policy, type) and issubclass(policy, (CnnPolicy, CnnLstmPolicy))
+    policy_class = _policy_class(policy)
+    return policy_class is not None and issubclass(policy_class, (CnnPolicy, CnnLstmPolicy))
 
 
 def convert_acer_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
