@@ -21,7 +21,8 @@ fair comparison, seeds that every setting has run)::
 
 The protocol's score is the greedy one (``eval_mean``: the most probable action). Runs made with ``--stochastic-eval``
 also carry ``eval_stochastic_mean`` (actions sampled from the policy, as the RL Zoo evaluates Atari policies); where
-some algorithm has it on every game, the report adds a second table from it.
+some algorithm has it on every game, the report adds a second table from it. Where the records carry their training
+curves, a last table sets the training games of the run's last tenth beside both evaluations.
 
 Notation: ``scores`` is ``(n_runs, n_games)``, one row per seed, in the order of :data:`GAMES`.
 """
@@ -200,6 +201,53 @@ def _sampled_table(records: list[dict], algos: list[str], games: tuple[str, ...]
     return ["", title, "", header, _separator(len(games) + 5), *rows]
 
 
+#: the last part of the budget whose finished training games give a run's late-training score
+LATE_FRACTION = 0.1
+
+
+def late_training_score(record: dict, fraction: float = LATE_FRACTION) -> float | None:
+    """
+    The mean return of the training games that ended in the last ``fraction`` of the run's budget: full games as the
+    ``Monitor`` records them (``curve_steps`` / ``curve_returns``), played by the policy that was training then, with
+    its exploration (sampled actions for ACER and PPO, epsilon-greedy for DQN).
+
+    :param record: a run record of ``scripts/benchmark.py`` (its ``budget``, else :data:`BUDGET`)
+    :param fraction: the part of the budget, in (0, 1]
+    :return: the mean return, or None where no game ended in that part (or the record has no curve)
+    """
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
+    start = (1.0 - fraction) * float(record.get("budget", BUDGET))
+    late = [ret for step, ret in zip(record.get("curve_steps", []), record.get("curve_returns", [])) if step >= start]
+    return float(np.mean(late)) if late else None
+
+
+def _training_table(records: list[dict], algos: list[str], games: tuple[str, ...]) -> list[str]:
+    """
+    Raw scores per game, mean over the seeds whose runs have late training games: those games against the greedy and
+    the sampled evaluation of the same runs ([] if no run has a curve).
+    """
+    rows = []
+    for algo in algos:
+        cells: dict[str, list[str]] = {"late training games": [], "greedy": [], "sampled": []}
+        for game in games:
+            runs = [r for r in records if r["algo"] == algo and game_of(r["env"]) == game]
+            runs = [r for r in runs if late_training_score(r) is not None]
+            sampled = [r["eval_stochastic_mean"] for r in runs if "eval_stochastic_mean" in r]
+            cells["late training games"].append(f"{np.mean([late_training_score(r) for r in runs]):.1f}" if runs else "-")
+            cells["greedy"].append(f"{np.mean([r['eval_mean'] for r in runs]):.1f} ({len(runs)})" if runs else "-")
+            cells["sampled"].append(f"{np.mean(sampled):.1f} ({len(sampled)})" if sampled else "-")
+        if any(cell != "-" for cell in cells["late training games"]):
+            rows += [f"| {algo} | {kind} | " + " | ".join(values) + " |" for kind, values in cells.items()]
+    if not rows:
+        return []
+    title = (
+        f"Training games against evaluation (raw; the games that ended in the last {LATE_FRACTION:.0%} of the budget, "
+        "and the evaluation of the same runs; mean over seeds, seeds in brackets):"
+    )
+    return ["", title, "", "| algo | score | " + " | ".join(games) + " |", _separator(len(games) + 2), *rows]
+
+
 def labelled_records(spec: str) -> list[dict]:
     """
     :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``
@@ -231,7 +279,8 @@ def report(records: list[dict]) -> str:
     sampled = _sampled_table(records, algos, games, header_row)
     if partial:
         lines += ["", f"Not in the aggregates (no seed run on every game): {', '.join(partial)}."]
-    return "\n".join([header, "", *lines, *raw, *sampled]) + "\n"
+    training = _training_table(records, algos, games)
+    return "\n".join([header, "", *lines, *raw, *sampled, *training]) + "\n"
 
 
 def main(argv: list[str] | None = None) -> None:

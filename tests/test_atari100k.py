@@ -154,3 +154,39 @@ def test_bad_run_records_name_the_offending_value(tmp_path: Path) -> None:
         atari100k.main([str(tmp_path / "a.jsonl"), "--seeds", "7"])
     with pytest.raises(ValueError, match="no file matches"):
         atari100k.main(["--runs", f"a={tmp_path}/missing*.jsonl"])
+
+
+def test_late_training_score_averages_the_games_that_ended_in_the_last_part_of_the_budget() -> None:
+    """Budget 100: the games ending at steps 90 and 100 are the last tenth's, (3 + 5) / 2 = 4; the last fifth adds 2."""
+    record = {"budget": 100, "curve_steps": [10, 85, 90, 100], "curve_returns": [1.0, 2.0, 3.0, 5.0]}
+    assert atari100k.late_training_score(record) == pytest.approx(4.0)
+    assert atari100k.late_training_score(record, fraction=0.2) == pytest.approx(10.0 / 3.0)
+    assert atari100k.late_training_score({**record, "curve_steps": [10, 20, 30, 40]}) is None  # none ended late
+    assert atari100k.late_training_score({"budget": 100}) is None  # no curve
+    # without a budget in the record, the protocol's 100k: only the game at 95k is late
+    assert atari100k.late_training_score({"curve_steps": [50_000, 95_000], "curve_returns": [7.0, 9.0]}) == 9.0
+    for fraction in (0.0, 1.5):
+        with pytest.raises(ValueError, match=str(fraction)):
+            atari100k.late_training_score(record, fraction=fraction)
+
+
+def test_report_sets_late_training_games_beside_both_evaluations() -> None:
+    """
+    Two ACER seeds on Pong: late training games 2 and 4 (mean 3.0), greedy 10 and 20 (15.0), sampled on seed 0 only
+    (6.0). Seed 1's earlier Breakout game does not count (no late game: "-"). Records without curves give no table.
+    """
+    curve = {"budget": 100, "curve_steps": [95]}
+    records = [
+        {"env": "PongNoFrameskip-v4", "algo": "acer", "seed": 0, "eval_mean": 10.0, "eval_stochastic_mean": 6.0}
+        | curve
+        | {"curve_returns": [2.0]},
+        {"env": "PongNoFrameskip-v4", "algo": "acer", "seed": 1, "eval_mean": 20.0} | curve | {"curve_returns": [4.0]},
+        {"env": "BreakoutNoFrameskip-v4", "algo": "acer", "seed": 1, "eval_mean": 5.0, "budget": 100}
+        | {"curve_steps": [50], "curve_returns": [1.0]},
+    ]
+    table = atari100k.report(records).split("Training games against evaluation")[1]
+    assert "| acer | late training games | 3.0 | - |" in table
+    assert "| acer | greedy | 15.0 (2) | - |" in table
+    assert "| acer | sampled | 6.0 (1) | - |" in table
+    bare = [{k: v for k, v in r.items() if not k.startswith("curve")} for r in records]
+    assert "Training games against evaluation" not in atari100k.report(bare)
