@@ -217,7 +217,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=Path,
         default=None,
         metavar="DIR",
-        help="keep each trained model (without its replay buffer) in DIR/<env>_<algo>_seed<seed>/, for --evaluate-models",
+        help="keep each trained model (without its replay buffer) in DIR/<env>_<algo>_seed<seed>/ (-2, -3, ... after it "
+        "where that folder is taken), for --evaluate-models",
     )
     parser.add_argument(
         "--evaluate-models",

@@ -8,6 +8,7 @@ import contextlib
 import copy
 import dataclasses
 import io
+import itertools
 import json
 import pickle
 import resource
@@ -326,11 +327,10 @@ def save_model(model: BaseAlgorithm, spec: RunSpec) -> Path:
 
     :param model: the trained model
     :param spec: its run
-    :return: the folder, ``<save_dir>/<env>_<algo>_seed<seed>``
+    :return: the folder, ``<save_dir>/<env>_<algo>_seed<seed>`` (``-2``, ``-3``, ... after it where that is taken)
     """
     assert spec.save_dir is not None
-    folder = Path(spec.save_dir) / f"{spec.env_id}_{spec.algo}_seed{spec.seed}"
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = new_folder(Path(spec.save_dir) / f"{spec.env_id}_{spec.algo}_seed{spec.seed}")
     model.save(folder / "model.zip")
     norm = model.get_vec_normalize_env()
     if norm is not None:
@@ -342,6 +342,25 @@ def save_model(model: BaseAlgorithm, spec: RunSpec) -> Path:
         json.dumps(dataclasses.asdict(dataclasses.replace(spec, save_dir=None)), indent=2) + "\n"
     )
     return folder
+
+
+def new_folder(base: Path) -> Path:
+    """
+    Create the first of ``base``, ``base-2``, ``base-3``, ... that does not exist yet. Two runs of one env, algorithm
+    and seed (two settings, say) keep both models, and runs saving at the same time cannot take the same folder.
+
+    :param base: the folder wanted
+    :return: the folder created
+    """
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for number in itertools.count(1):
+        folder = base if number == 1 else base.with_name(f"{base.name}-{number}")
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        return folder
+    raise AssertionError("unreachable")
 
 
 def _kept_hyperparams(folder: Path, algo: str) -> Path:

@@ -21,6 +21,7 @@ pytest.importorskip("rl_zoo3")
 import torch as th
 import yaml
 from helpers import hyperparameters
+from stable_baselines3 import A2C
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -407,3 +408,27 @@ def test_evaluate_models_refuses_other_folders(tmp_path: Path) -> None:
     )
     assert result.returncode != 0 and str(tmp_path) in result.stderr
     assert "is not a folder written by --save-models" in result.stderr
+
+
+def test_saved_models_never_overwrite_each_other(benchmark_run: ModuleType, tmp_path: Path) -> None:
+    """
+    Two runs of one env, algorithm and seed saved into one folder (two settings): the second goes to ``-2``, a third
+    to ``-3``; the first model and its spec stay as they were written.
+    """
+    models = tmp_path / "models"
+    folders, written = [], []
+    for learning_rate in (1e-3, 2e-3, 3e-3):
+        model = A2C("MlpPolicy", "CartPole-v1", learning_rate=learning_rate, policy_kwargs=dict(net_arch=[4]), seed=0)
+        spec = benchmark_run.RunSpec("CartPole-v1", "a2c", 0, 100, None, 1, "cpu", "unused.yml", save_dir=str(models))
+        folders.append(benchmark_run.save_model(model, spec))
+        written.append((folders[-1] / "model.zip").read_bytes())
+    assert [folder.name for folder in folders] == [
+        "CartPole-v1_a2c_seed0",
+        "CartPole-v1_a2c_seed0-2",
+        "CartPole-v1_a2c_seed0-3",
+    ]
+    assert all(folder.parent == models for folder in folders)
+    assert [(folder / "model.zip").read_bytes() for folder in folders] == written
+    assert A2C.load(folders[0] / "model.zip").learning_rate == pytest.approx(1e-3)
+    assert A2C.load(folders[2] / "model.zip").learning_rate == pytest.approx(3e-3)
+    assert all(json.loads((folder / "spec.json").read_text())["env_id"] == "CartPole-v1" for folder in folders)
