@@ -231,10 +231,11 @@ def _training_table(records: list[dict], algos: list[str], games: tuple[str, ...
     for algo in algos:
         cells: dict[str, list[str]] = {"late training games": [], "greedy": [], "sampled": []}
         for game in games:
-            runs = [r for r in records if r["algo"] == algo and game_of(r["env"]) == game]
-            runs = [r for r in runs if late_training_score(r) is not None]
+            scored = [(r, late_training_score(r)) for r in records if r["algo"] == algo and game_of(r["env"]) == game]
+            runs = [r for r, late in scored if late is not None]
+            late_scores = [late for _, late in scored if late is not None]
             sampled = [r["eval_stochastic_mean"] for r in runs if "eval_stochastic_mean" in r]
-            cells["late training games"].append(f"{np.mean([late_training_score(r) for r in runs]):.1f}" if runs else "-")
+            cells["late training games"].append(f"{np.mean(late_scores):.1f}" if runs else "-")
             cells["greedy"].append(f"{np.mean([r['eval_mean'] for r in runs]):.1f} ({len(runs)})" if runs else "-")
             cells["sampled"].append(f"{np.mean(sampled):.1f} ({len(sampled)})" if sampled else "-")
         if any(cell != "-" for cell in cells["late training games"]):
