@@ -34,8 +34,9 @@ atari:
   # with delta = 0.1 it binds on 39% of the states on Breakout and scores 17.1 (3 seeds; 18.7 with delta = 1), and on
   # Qbert 485.6 against 271.7 (3 seeds, ahead on each); over the two games delta = 1 has the higher mean
   # human-normalised score (0.299 against 0.279), so it stays; with n_steps 5 it binds on 6-19% of the states, and
-  # delta = 0.1 on this entry, seed 0, scored 25.8 on Breakout and 2.3 on Boxing against 17.3 and 0.7 (binding on 28%
-  # and 23%; docs/benchmarks/atari100k/tuning/acer_delta0.1.yml): the next setting to run on more seeds and games
+  # delta = 0.1 on this entry scored 17.9 on Breakout (3 seeds, ahead on each) and 1.1 on Boxing (seeds 0-1) against
+  # 14.0 and 5.1 on the same seeds, binding on 29% and 23% of the states: over the two games delta = 1 again has the
+  # higher mean (0.422 against 0.325; docs/benchmarks/atari100k/tuning/acer_delta0.1.yml)
   trust_region_space: probabilities
   learning_rate: !!float 2.5e-4
   gamma: 0.99
