@@ -32,6 +32,11 @@ more episodes or with actions sampled from the policy, on the evaluation env of 
 
     python scripts/benchmark.py --protocol atari100k --envs PongNoFrameskip-v4 --algos acer --seeds 0 --save-models runs/models
     python scripts/benchmark.py --evaluate-models runs/models/PongNoFrameskip-v4_acer_seed0 --stochastic-eval --out runs/reeval
+
+Every update of the ACER runs recorded (``--probe DIR``: one JSONL file per run, ``scripts/update_probe.py``)::
+
+    python scripts/benchmark.py --protocol atari100k --envs BoxingNoFrameskip-v4 --algos acer --seeds 1 --probe runs/probe
+    python scripts/update_probe.py --summary runs/probe/BoxingNoFrameskip-v4_acer_seed1.jsonl
 """
 
 import argparse
@@ -118,6 +123,7 @@ def plan_runs(args: argparse.Namespace) -> list[RunSpec]:
                     peer_yml,
                     args.stochastic_eval,
                     None if args.save_models is None else str(args.save_models),
+                    None if args.probe is None else str(args.probe),
                 )
                 for seed in args.seeds
             ]
@@ -251,6 +257,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="a peer's zoo-format hyperparameter file in place of the installed zoo's (repeatable)",
     )
     parser.add_argument("--out", type=Path, default=Path("benchmark_results"))
+    parser.add_argument(
+        "--probe",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="record every ACER update in DIR/ENV_acer_seedN.jsonl (scripts/update_probe.py; summarise with its --summary)",
+    )
     parser.add_argument(
         "--throughput",
         action="store_true",

@@ -67,6 +67,7 @@ class RunSpec:
     peer_yml: str | None = None  # a peer's hyperparameter file in place of the installed zoo's (--peer-yml)
     stochastic_eval: bool = False  # also evaluate with actions sampled from the policy (--stochastic-eval)
     save_dir: str | None = None  # keep the trained model under this folder (--save-models)
+    probe_dir: str | None = None  # ACER: record every update under this folder (--probe, scripts/update_probe.py)
 
 
 # ---------------------------------------------------------------------- hyperparameters
@@ -281,6 +282,10 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     try:
         raw = raw_hyperparams(spec.algo, spec.env_id, spec.acer_yml, spec.peer_yml)
         assert raw is not None, f"no hyperparameters for {spec.env_id} in {yaml_path(spec.algo, spec.acer_yml, spec.peer_yml)}"
+        if spec.probe_dir is not None and spec.algo == "acer":
+            from update_probe import install  # scripts/update_probe.py
+
+            install(Path(spec.probe_dir) / f"{spec.env_id}_{spec.algo}_seed{spec.seed}.jsonl")
         with tempfile.TemporaryDirectory(prefix="benchmark-") as log_folder:
             manager, model, command = build(spec, Path(log_folder))
             curve, diagnostics = CurveCallback(), DiagnosticsCallback()
