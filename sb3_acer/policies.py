@@ -99,6 +99,9 @@ class ACERPolicy(BasePolicy):
         (Box actions)
     :param features_extractor_class: Features extractor, shared by the policy and critic heads
     :param features_extractor_kwargs: Keyword arguments of the features extractor
+    :param share_features_extractor: One features extractor for the policy and the critic (True), or a second one
+        for the critic (``vf_features_extractor``), so that the critic's gradient does not move the policy's features
+        (not for LSTM policies)
     :param normalize_images: Divide images by 255
     :param optimizer_class: Optimizer (``th.optim.Adam`` by default)
     :param optimizer_kwargs: Optimizer keyword arguments, excluding the learning rate
@@ -120,7 +123,11 @@ class ACERPolicy(BasePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        share_features_extractor: bool = True,
     ) -> None:
+        if not isinstance(share_features_extractor, bool):
+            raise ValueError(f"share_features_extractor must be a bool, got {share_features_extractor!r}")
+        self.share_features_extractor = share_features_extractor
         if not isinstance(action_space, (spaces.Discrete, spaces.Box)):
             raise ValueError(f"ACER supports Discrete and Box action spaces, got {action_space}")
         if isinstance(action_space, spaces.Box) and not (
@@ -172,6 +179,11 @@ class ACERPolicy(BasePolicy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         self.features_extractor = self.make_features_extractor()
+        #: the critic's own features extractor (``share_features_extractor=False``), else None: the critic reads
+        #: ``features_extractor``
+        self.vf_features_extractor: BaseFeaturesExtractor | None = (
+            None if self.share_features_extractor else self.make_features_extractor()
+        )
         #: the LSTM between the features extractor and the MLPs of a recurrent policy (:mod:`sb3_acer.recurrent`)
         self.lstm: nn.LSTM | None = None
         latent_dim = self._build_recurrence(self.features_extractor.features_dim)
@@ -189,6 +201,8 @@ class ACERPolicy(BasePolicy):
         self.distribution: ACERDistribution = make_distribution(self.action_space, self.learn_std, self.log_std)
         if self.ortho_init:
             gains = {self.features_extractor: np.sqrt(2), self.mlp_extractor: np.sqrt(2), self.action_net: 0.01}
+            if self.vf_features_extractor is not None:
+                gains[self.vf_features_extractor] = np.sqrt(2)
             gains.update({head: 1.0 for head in self.critic.children()})
             for module, gain in gains.items():
                 module.apply(partial(self.init_weights, gain=gain))
@@ -197,7 +211,9 @@ class ACERPolicy(BasePolicy):
         self.channels_last = isinstance(self.features_extractor, NatureCNN)
         if self.channels_last:
             # after the init, which views the weights as 2-D (torch's stubs of ``Module.to`` omit ``memory_format``)
-            self.features_extractor.to(memory_format=th.channels_last)  # type: ignore[call-overload]
+            for extractor in (self.features_extractor, self.vf_features_extractor):
+                if extractor is not None:
+                    extractor.to(memory_format=th.channels_last)  # type: ignore[call-overload]
         self.average_policy = AveragePolicy(
             self.features_extractor, self.mlp_extractor.policy_net, self.action_net, self.log_std, self.lstm
         )
@@ -246,6 +262,7 @@ class ACERPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
+                share_features_extractor=self.share_features_extractor,
             )
         )
         return data
@@ -291,7 +308,12 @@ class ACERPolicy(BasePolicy):
 
     def _statistics(self, preprocessed: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """:meth:`statistics` of observations already through :meth:`_preprocess`."""
-        latent_pi, latent_vf = self.mlp_extractor(self.features_extractor(preprocessed))
+        features = self.features_extractor(preprocessed)
+        if self.vf_features_extractor is None:
+            latent_pi, latent_vf = self.mlp_extractor(features)
+        else:  # the critic on its own features: its gradient stops at vf_features_extractor
+            latent_pi = self.mlp_extractor.forward_actor(features)
+            latent_vf = self.mlp_extractor.forward_critic(self.vf_features_extractor(preprocessed))
         return self.distribution.statistics(self.action_net(latent_pi)), latent_vf
 
     def _average_statistics(self, preprocessed: PyTorchObs) -> th.Tensor:

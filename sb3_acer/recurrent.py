@@ -102,6 +102,11 @@ class ACERLstmPolicy(ACERPolicy):
         return 2, int(policy_kwargs.get("n_lstm_layers", 1)), int(policy_kwargs.get("lstm_hidden_size", 64))
 
     def _build_recurrence(self, features_dim: int) -> int:
+        if not self.share_features_extractor:
+            raise ValueError(
+                f"share_features_extractor={self.share_features_extractor}: LSTM policies share their features "
+                "extractor and LSTM between the policy and the critic"
+            )
         self.lstm = nn.LSTM(features_dim, self.lstm_hidden_size, num_layers=self.n_lstm_layers, **self.lstm_kwargs)
         if self.ortho_init:  # as sb3-contrib's RecurrentPPO: orthogonal weights, zero biases
             for name, param in self.lstm.named_parameters():

@@ -502,6 +502,20 @@ MUTANTS = [
         "    return th.randint(-pad, pad, (n_images, 2), device=device)",
         "offsets drawn from [-pad, pad - 1]: the shift is biased",
     ),
+    Mutant(
+        "M66",
+        "sb3_acer/policies.py",
+        "            latent_vf = self.mlp_extractor.forward_critic(self.vf_features_extractor(preprocessed))",
+        "            latent_vf = self.mlp_extractor.forward_critic(features)",
+        "share_features_extractor=False: the critic reads the policy's features (its own extractor is never used)",
+    ),
+    Mutant(
+        "M67",
+        "sb3_acer/policies.py",
+        "                share_features_extractor=self.share_features_extractor,\n",
+        "",
+        "share_features_extractor is not saved: a loaded model shares the extractor again",
+    ),
 ]
 
 

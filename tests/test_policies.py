@@ -214,3 +214,74 @@ def test_nature_cnn_runs_channels_last_with_the_maths_of_the_standard_layout(tmp
     for name, value in policy.state_dict().items():
         th.testing.assert_close(loaded.policy.state_dict()[name], value, rtol=0, atol=0, msg=name)
     th.testing.assert_close(loaded.policy.statistics(obs)[0], policy.statistics(obs)[0], rtol=0, atol=0)
+
+
+def _image_env() -> object:
+    return make_vec_env(lambda: FakeImageEnv(screen_height=36, screen_width=36, n_channels=1, discrete=True), n_envs=2)
+
+
+def test_separate_critic_features_extractor_takes_the_critic_gradient(tmp_path: Path) -> None:
+    """
+    ``share_features_extractor=False``: the critic reads its own extractor. A loss on the critic's output moves only
+    that extractor, one on the statistics only the policy's; with the default both reach the one extractor.
+    """
+    kwargs = dict(net_arch=[16], features_extractor_kwargs=dict(features_dim=16))
+    shared = ACER("CnnPolicy", _image_env(), n_steps=4, replay_start=0, policy_kwargs=kwargs, seed=0).policy
+    assert shared.vf_features_extractor is None
+    assert not any(name.startswith("vf_features_extractor") for name in shared.state_dict())
+    model = ACER(
+        "CnnPolicy",
+        _image_env(),
+        n_steps=4,
+        buffer_size=80,
+        batch_size=2,
+        replay_start=0,
+        policy_kwargs=dict(share_features_extractor=False, **kwargs),
+        seed=0,
+    )
+    policy = model.policy
+    assert policy.vf_features_extractor is not None and policy.vf_features_extractor is not policy.features_extractor
+    convs = [m for m in policy.vf_features_extractor.modules() if isinstance(m, nn.Conv2d)]
+    assert convs and all(c.weight.is_contiguous(memory_format=th.channels_last) for c in convs)
+    # the optimizer steps the critic's extractor too
+    optimized = {id(p) for group in policy.optimizer.param_groups for p in group["params"]}
+    assert all(id(p) in optimized for p in policy.vf_features_extractor.parameters())
+
+    policy.observation_space.seed(0)
+    obs = th.as_tensor(np.stack([policy.observation_space.sample() for _ in range(4)]))
+    for loss_of, moved, still in (
+        (lambda stats, latent: policy.critic(latent).sum(), policy.vf_features_extractor, policy.features_extractor),
+        (lambda stats, latent: stats.square().sum(), policy.features_extractor, policy.vf_features_extractor),
+    ):
+        policy.zero_grad(set_to_none=True)
+        loss_of(*policy.statistics(obs)).backward()
+        assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in moved.parameters())
+        assert all(p.grad is None for p in still.parameters())
+    policy.zero_grad(set_to_none=True)
+    _, latent = shared.statistics(obs)
+    shared.critic(latent).sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in shared.features_extractor.parameters())
+
+    model.learn(24)
+    model.save(tmp_path / "model.zip")
+    loaded = ACER.load(tmp_path / "model.zip")
+    assert loaded.policy.share_features_extractor is False and loaded.policy.vf_features_extractor is not None
+    for name, value in policy.state_dict().items():
+        th.testing.assert_close(loaded.policy.state_dict()[name], value, rtol=0, atol=0, msg=name)
+    th.testing.assert_close(loaded.policy.statistics(obs)[1], policy.statistics(obs)[1], rtol=0, atol=0)
+    policy.save(tmp_path / "policy.pth")  # SB3's policy-only save: rebuilt from the constructor parameters
+    alone = ACERCnnPolicy.load(tmp_path / "policy.pth")
+    assert alone.share_features_extractor is False and alone.vf_features_extractor is not None
+    th.testing.assert_close(alone.statistics(obs)[1], policy.statistics(obs)[1], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("policy", ["MlpLstmPolicy", "CnnLstmPolicy"])
+def test_lstm_policies_refuse_a_separate_critic_extractor(policy: str) -> None:
+    env = _image_env() if policy.startswith("Cnn") else "CartPole-v1"
+    with pytest.raises(ValueError, match="share_features_extractor=False: LSTM policies"):
+        ACER(policy, env, n_steps=4, policy_kwargs=dict(share_features_extractor=False))
+
+
+def test_share_features_extractor_must_be_a_bool() -> None:
+    with pytest.raises(ValueError, match="share_features_extractor must be a bool, got 'no'"):
+        make_policy(spaces.Discrete(2), share_features_extractor="no")
