@@ -34,9 +34,11 @@ atari:
   # with delta = 0.1 it binds on 39% of the states on Breakout and scores 17.1 (3 seeds; 18.7 with delta = 1), and on
   # Qbert 485.6 against 271.7 (3 seeds, ahead on each); over the two games delta = 1 has the higher mean
   # human-normalised score (0.299 against 0.279), so it stays; with n_steps 5 it binds on 6-19% of the states, and
-  # delta = 0.1 on this entry scored 17.9 on Breakout (3 seeds, ahead on each) and 1.1 on Boxing (seeds 0-1) against
-  # 14.0 and 5.1 on the same seeds, binding on 29% and 23% of the states: over the two games delta = 1 again has the
-  # higher mean (0.422 against 0.325; docs/benchmarks/atari100k/tuning/acer_delta0.1.yml)
+  # delta = 0.1 on this entry scored 17.9 on Breakout (3 seeds, ahead on each) and 1.8 on Boxing (3 seeds) against
+  # 14.0 and 3.2, binding on 29% and 23% of the states: over the two games 0.351 against 0.342 greedy and 0.340
+  # against 0.263 sampled (docs/benchmarks/atari100k/tuning/acer_delta0.1.yml); delta = 1 stays until delta = 0.1 has
+  # run on the other three games. On the probabilities or the logits alike, the trust region does not stop the
+  # policy's jumps away from its average on Boxing (docs/benchmarks/trust_region.md, measured update by update)
   trust_region_space: probabilities
   learning_rate: !!float 2.5e-4
   gamma: 0.99
