@@ -57,6 +57,25 @@ def trust_region_projection(g: th.Tensor, k: th.Tensor, delta: float) -> th.Tens
 LOG_PROBABILITY_RATIO_BOUND = 150.0
 
 
+def probability_coordinates(
+    log_prob_grad: th.Tensor, log_probs: th.Tensor, average_log_probs: th.Tensor
+) -> tuple[th.Tensor, th.Tensor]:
+    """
+    ``g = G / pi`` and ``k = -pi_avg / pi``, the gradient and the KL gradient w.r.t. the probability vector, in float64,
+    the ratios taken in log space and bounded by ``exp(LOG_PROBABILITY_RATIO_BOUND)``.
+
+    :param log_prob_grad: ``G``, ``(N, n_actions)``
+    :param log_probs: ``log pi``, ``(N, n_actions)``
+    :param average_log_probs: ``log pi_avg``, ``(N, n_actions)``
+    :return: ``g`` and ``k``, ``(N, n_actions)`` each (float64)
+    """
+    log_p, log_p_avg, grad = log_probs.double(), average_log_probs.double(), log_prob_grad.double()
+    bound = LOG_PROBABILITY_RATIO_BOUND
+    g = th.sign(grad) * th.exp(th.clamp(th.log(grad.abs()) - log_p, max=bound))
+    k = -th.exp(th.clamp(log_p_avg - log_p, max=bound))
+    return g, k
+
+
 def probability_trust_region(
     log_prob_grad: th.Tensor, log_probs: th.Tensor, average_log_probs: th.Tensor, delta: float
 ) -> tuple[th.Tensor, th.Tensor]:
@@ -83,14 +102,11 @@ def probability_trust_region(
             f"{tuple(log_prob_grad.shape)}, {tuple(log_probs.shape)} and {tuple(average_log_probs.shape)}"
         )
     with th.no_grad():
-        log_p, log_p_avg, grad = log_probs.double(), average_log_probs.double(), log_prob_grad.double()
-        bound = LOG_PROBABILITY_RATIO_BOUND
         # g = G / pi = sign(G) exp(log|G| - log pi), k = -exp(log pi_avg - log pi): bounded in log space
-        g = th.sign(grad) * th.exp(th.clamp(th.log(grad.abs()) - log_p, max=bound))
-        k = -th.exp(th.clamp(log_p_avg - log_p, max=bound))
+        g, k = probability_coordinates(log_prob_grad, log_probs, average_log_probs)
         z = trust_region_projection(g, k, delta)
         active = (k * g).sum(dim=-1) > delta
-        probs = log_p.exp()
+        probs = log_probs.double().exp()
         # back through pi = softmax(logits): J^T z = pi * z - pi (pi . z)
         logits_step = probs * z - probs * (probs * z).sum(dim=-1, keepdim=True)
         return logits_step.to(log_probs.dtype), active

@@ -49,7 +49,7 @@ from sb3_acer import acer as acer_module  # noqa: E402
 from sb3_acer.buffers import TrajectorySamples  # noqa: E402
 from sb3_acer.distributions import CategoricalLogits  # noqa: E402
 from sb3_acer.terms import UpdateTerms  # noqa: E402
-from sb3_acer.trust_region import LOG_PROBABILITY_RATIO_BOUND  # noqa: E402
+from sb3_acer.trust_region import probability_coordinates  # noqa: E402
 
 ACER = acer_module.ACER
 
@@ -90,9 +90,7 @@ def trust_region_record(
             log_pi, log_pi_avg = distribution.log_probs(phi).double(), distribution.log_probs(average_stats).double()
             # G: w.r.t. log pi as coordinates, of truncated + correction + ent_coef * entropy (as ACER projects it)
             log_prob_grad = (terms.log_prob_grad + model.ent_coef * distribution.entropy_log_prob_gradient(phi)).double()
-            bound = LOG_PROBABILITY_RATIO_BOUND
-            g_probs = th.sign(log_prob_grad) * th.exp(th.clamp(log_prob_grad.abs().log() - log_pi, max=bound))  # G / pi
-            k_probs = -th.exp(th.clamp(log_pi_avg - log_pi, max=bound))  # -pi_avg / pi
+            g_probs, k_probs = probability_coordinates(log_prob_grad, log_pi, log_pi_avg)  # G / pi, -pi_avg / pi
             record["probabilities_binds"] = float(((k_probs * g_probs).sum(dim=-1) > delta).double().mean())
             if record["adjustment_max"] > LARGEST_ABOVE:
                 row = int(adjustment.argmax())
