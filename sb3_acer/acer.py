@@ -107,6 +107,10 @@ class ACER(OffPolicyAlgorithm):
         vector (the paper's discrete example and OpenAI Baselines'). The same ``delta`` binds far more often on
         probabilities
     :param average_decay: Decay ``alpha`` of the average policy network, ``theta_a <- alpha theta_a + (1 - alpha) theta``
+    :param target_kl: Limit on how far one ``train()`` call moves the policy, as in SB3's PPO: after each update the
+        call measures ``KL[mu || pi]``, the mean over the states of the segment just collected (whose mu is the policy
+        the call started with), and skips its remaining replayed updates once it exceeds ``1.5 * target_kl``. The
+        trust region bounds each state's own step, not this; None (default) sets no limit
     :param n_sdn_samples: Number of samples ``n`` of the stochastic dueling network (Box actions)
     :param n_correction_samples: Number of actions ``a' ~ pi(.|x)`` drawn per state for the bias-correction term of
         the policy gradient (eq. 16; Box actions), which then takes their mean; the paper draws 1. Discrete actions
@@ -159,6 +163,7 @@ class ACER(OffPolicyAlgorithm):
         trust_region_delta: float = 1.0,
         trust_region_space: str = "statistics",
         average_decay: float = 0.99,
+        target_kl: float | None = None,
         n_sdn_samples: int = 5,
         n_correction_samples: int = 1,
         lstm_burn_in: int = 0,
@@ -183,6 +188,7 @@ class ACER(OffPolicyAlgorithm):
             trust_region_delta=trust_region_delta,
             trust_region_space=trust_region_space,
             average_decay=average_decay,
+            target_kl=target_kl,
             n_sdn_samples=n_sdn_samples,
             n_correction_samples=n_correction_samples,
             action_noise=action_noise,
@@ -224,6 +230,7 @@ class ACER(OffPolicyAlgorithm):
         self.trust_region_delta = trust_region_delta
         self.trust_region_space = trust_region_space
         self.average_decay = average_decay
+        self.target_kl = target_kl
         self.n_sdn_samples = n_sdn_samples
         self.n_correction_samples = n_correction_samples
         self.lstm_burn_in = lstm_burn_in
@@ -242,6 +249,7 @@ class ACER(OffPolicyAlgorithm):
             trust_region_delta=self.trust_region_delta,
             trust_region_space=self.trust_region_space,
             average_decay=self.average_decay,
+            target_kl=self.target_kl,
             n_sdn_samples=self.n_sdn_samples,
             n_correction_samples=self.n_correction_samples,
             action_noise=self.action_noise,
@@ -421,7 +429,7 @@ class ACER(OffPolicyAlgorithm):
         """
         One update on the segment just collected, then ``Poisson(replay_ratio)`` updates on
         replayed segments once ``replay_start`` steps were collected (Algorithm 1), their images shifted at random
-        with ``random_shift``.
+        with ``random_shift``; with ``target_kl``, the replayed updates stop once the policy moved too far.
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
@@ -436,12 +444,37 @@ class ACER(OffPolicyAlgorithm):
             n_replayed = np.random.poisson(self.replay_ratio)
             replayed = [self.replay_buffer.sample(batch_size, env, self.n_steps, burn_in) for _ in range(n_replayed)]
             batches += [shift_batch(batch, self._image_layout, self.random_shift) for batch in replayed]
-        diagnostics = np.mean([self._update(batch) for batch in batches], axis=0)
-        self._n_updates += len(batches)
+        latest = batches[0]
+        updates = []
+        for batch in batches:
+            updates.append(self._update(batch))
+            if self.target_kl is None and len(updates) < len(batches):
+                continue  # without a limit the KL is only logged, after the last update
+            kl_to_behaviour = self._kl_to_behaviour(latest)
+            if self.target_kl is not None and kl_to_behaviour > 1.5 * self.target_kl:
+                break
+        diagnostics = np.mean(updates, axis=0)
+        self._n_updates += len(updates)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/updates_per_train", len(batches))
+        self.logger.record("train/updates_per_train", len(updates))
+        self.logger.record("train/updates_skipped", len(batches) - len(updates))
+        self.logger.record("train/kl_to_behaviour", kl_to_behaviour)
         for name, value in zip(DIAGNOSTICS, diagnostics, strict=True):
             self.logger.record(f"train/{name}", float(value))
+
+    def _kl_to_behaviour(self, latest: TrajectorySamples) -> float:
+        """
+        How far the updates of this ``train()`` call moved the policy where the agent acts now.
+
+        :param latest: the segment just collected, whose mu is the policy the call started with
+        :return: ``KL[mu || pi]``, the mean over the segment's ``T * B`` states
+        """
+        with th.no_grad():
+            stats_all, _ = self.policy.batch_statistics(latest)
+            # (T, B, p_mu) -> (T * B, p_mu)
+            behaviour_stats = latest.behaviour_stats.reshape(latest.n_rows, -1)
+            kl = self.policy.distribution.behaviour_kl(behaviour_stats, stats_all[: latest.n_rows])
+            return float(kl.mean())
 
     def _update(self, batch: TrajectorySamples) -> np.ndarray:
         """

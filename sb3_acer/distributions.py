@@ -12,6 +12,7 @@ f(a|phi), log f(a|phi)                          ``log_prob``                    
 mu(a|x) as stored with each step                ``behaviour_statistics``          Alg. 1
 H[f(.|phi)], grad_phi H                         ``entropy``, ``entropy_gradient`` eq. 9
 KL[f(.|phi_avg) || f(.|phi)]                    ``kl``                            eq. 11
+KL[mu(.|x) || f(.|phi)]                         ``behaviour_kl``                  (``target_kl``)
 k = grad_phi KL[f(.|phi_avg) || f(.|phi)]       ``kl_gradient``                   eq. 11
 grad_phi log f(a|phi) (Gaussian)                ``log_prob_gradient``             eq. 16
 a ~ f(.|phi)                                    ``sample``                        eq. 16
@@ -47,6 +48,21 @@ def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -
     :return: ``(...)``
     """
     return (-0.5 * ((actions - mean) * th.exp(-log_std)) ** 2 - log_std - _LOG_SQRT_2PI).sum(dim=-1)
+
+
+def _gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor) -> th.Tensor:
+    """
+    ``KL[N(mean_p, std_p^2) || N(mean_q, std_q^2)]`` of diagonal Gaussians, summed over the last dimension.
+
+    :param mean_p: ``(..., d)``
+    :param log_std_p: ``(..., d)``
+    :param mean_q: ``(..., d)``
+    :param log_std_q: ``(..., d)``
+    :return: ``(...)``
+    """
+    var_ratio = th.exp(2.0 * (log_std_p - log_std_q))
+    mean_term = ((mean_p - mean_q) * th.exp(-log_std_q)) ** 2
+    return (log_std_q - log_std_p + 0.5 * (var_ratio + mean_term - 1.0)).sum(dim=-1)
 
 
 class CategoricalLogits:
@@ -148,6 +164,14 @@ class CategoricalLogits:
         """
         log_p_avg, log_p = F.log_softmax(average_stats, dim=-1), F.log_softmax(stats, dim=-1)
         return (log_p_avg.exp() * (log_p_avg - log_p)).sum(dim=-1)
+
+    def behaviour_kl(self, behaviour_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
+        """
+        :param behaviour_stats: stored log-probabilities of mu, ``(N, n_actions)``
+        :param stats: ``phi``, ``(N, n_actions)``
+        :return: ``KL[mu || f(.|phi)]`` per row, ``(N,)``
+        """
+        return (behaviour_stats.exp() * (behaviour_stats - F.log_softmax(stats, dim=-1))).sum(dim=-1)
 
     def kl_gradient(self, average_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
         """
@@ -291,11 +315,16 @@ class DiagGaussian:
         :param stats: ``phi``
         :return: ``KL[f(.|phi_avg) || f(.|phi)]`` per row, summed over the action dimensions, ``(N,)``
         """
-        mean_avg, log_std_avg = self.mean_log_std(average_stats)
-        mean, log_std = self.mean_log_std(stats)
-        var_ratio = th.exp(2.0 * (log_std_avg - log_std))
-        mean_term = ((mean_avg - mean) * th.exp(-log_std)) ** 2
-        return (log_std - log_std_avg + 0.5 * (var_ratio + mean_term - 1.0)).sum(dim=-1)
+        return _gaussian_kl(*self.mean_log_std(average_stats), *self.mean_log_std(stats))
+
+    def behaviour_kl(self, behaviour_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
+        """
+        :param behaviour_stats: stored mean and log-std of mu, ``(N, 2d)``
+        :param stats: ``phi``
+        :return: ``KL[mu || f(.|phi)]`` per row, summed over the action dimensions, ``(N,)``
+        """
+        behaviour_mean, behaviour_log_std = behaviour_stats.split(self.action_dim, dim=-1)
+        return _gaussian_kl(behaviour_mean, behaviour_log_std, *self.mean_log_std(stats))
 
     def kl_gradient(self, average_stats: th.Tensor, stats: th.Tensor) -> th.Tensor:
         """

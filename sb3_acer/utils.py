@@ -48,6 +48,7 @@ def check_arguments(
     trust_region_space: str = "statistics",
     n_correction_samples: int = 1,
     random_shift: int = 0,
+    target_kl: float | None = None,
 ) -> None:
     """Raise ``ValueError`` naming the first invalid ACER argument."""
     checks = [
@@ -80,6 +81,10 @@ def check_arguments(
             f"trust_region_space must be one of {', '.join(map(repr, TRUST_REGION_SPACES))}, got {trust_region_space!r}",
         ),
         (0.0 <= average_decay <= 1.0, f"average_decay (alpha) must be in [0, 1], got {average_decay!r}"),
+        (
+            target_kl is None or (np.isfinite(target_kl) and target_kl > 0),
+            f"target_kl must be None or > 0, got {target_kl!r}",
+        ),
         (
             isinstance(n_sdn_samples, (int, np.integer)) and n_sdn_samples >= 1,
             f"n_sdn_samples must be an integer >= 1, got {n_sdn_samples!r}",

@@ -3,9 +3,9 @@ Mutation check of ACER's update wiring: plant single-line breakages, one at a ti
 
 Every mutant below is a change an adversary would make to the update (a swapped argument, a dropped term, a wrong
 detach, sign or index, an off-by-one in a segment). Each is applied to a copy of the package in a temporary folder,
-then the wiring tests (``tests/test_wiring.py``, ``tests/test_recurrent.py``, ``tests/test_augmentation.py``) run on
-it and, if they pass, the whole fast suite: a mutant is *caught* when some test fails. The check fails (exit code 1)
-if any mutant survives, and stops if the fast suite does not pass unmutated.
+then the wiring tests (``tests/test_wiring.py``, ``tests/test_recurrent.py``, ``tests/test_augmentation.py``,
+``tests/test_target_kl.py``) run on it and, if they pass, the whole fast suite: a mutant is *caught* when some test
+fails. The check fails (exit code 1) if any mutant survives, and stops if the fast suite does not pass unmutated.
 
     python scripts/mutation_check.py                 # every mutant, report in docs/mutation_report.md
     python scripts/mutation_check.py --only M03 M07  # some of them
@@ -24,7 +24,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 #: the tests of what train() feeds each piece, run first on every mutant (then the whole fast suite if they pass)
-FIRST_STAGE = ["tests/test_wiring.py", "tests/test_recurrent.py", "tests/test_augmentation.py"]
+FIRST_STAGE = [
+    "tests/test_wiring.py",
+    "tests/test_recurrent.py",
+    "tests/test_augmentation.py",
+    "tests/test_target_kl.py",
+]
 
 
 @dataclass(frozen=True)
@@ -516,6 +521,49 @@ MUTANTS = [
         "",
         "share_features_extractor is not saved: a loaded model shares the extractor again",
     ),
+    # ---------------------------------------------------------------- target_kl: the limit on one train() call
+    Mutant(
+        "M68",
+        "sb3_acer/acer.py",
+        "            if self.target_kl is not None and kl_to_behaviour > 1.5 * self.target_kl:\n                break\n",
+        "            if self.target_kl is not None and kl_to_behaviour > 1.5 * self.target_kl:\n                pass\n",
+        "target_kl never stops the replayed updates",
+    ),
+    Mutant(
+        "M69",
+        "sb3_acer/acer.py",
+        "kl_to_behaviour > 1.5 * self.target_kl",
+        "kl_to_behaviour > self.target_kl",
+        "target_kl: the limit is target_kl itself, not SB3 PPO's 1.5 target_kl",
+    ),
+    Mutant(
+        "M70",
+        "sb3_acer/acer.py",
+        "            kl_to_behaviour = self._kl_to_behaviour(latest)",
+        "            kl_to_behaviour = self._kl_to_behaviour(batch)",
+        "target_kl: the KL measured on the batch just used (a replayed one: its mu is an older policy)",
+    ),
+    Mutant(
+        "M71",
+        "sb3_acer/distributions.py",
+        "return (behaviour_stats.exp() * (behaviour_stats - F.log_softmax(stats, dim=-1))).sum(dim=-1)",
+        "return (F.softmax(stats, dim=-1) * (F.log_softmax(stats, dim=-1) - behaviour_stats)).sum(dim=-1)",
+        "Categorical behaviour_kl: KL[pi || mu] instead of KL[mu || pi]",
+    ),
+    Mutant(
+        "M72",
+        "sb3_acer/distributions.py",
+        "return _gaussian_kl(behaviour_mean, behaviour_log_std, *self.mean_log_std(stats))",
+        "return _gaussian_kl(*self.mean_log_std(stats), behaviour_mean, behaviour_log_std)",
+        "Gaussian behaviour_kl: KL[pi || mu] instead of KL[mu || pi]",
+    ),
+    Mutant(
+        "M73",
+        "sb3_acer/acer.py",
+        "            behaviour_stats = latest.behaviour_stats.reshape(latest.n_rows, -1)",
+        "            behaviour_stats = latest.behaviour_stats.transpose(0, 1).reshape(latest.n_rows, -1)",
+        "target_kl: mu of the segment read env-major against pi's step-major rows",
+    ),
 ]
 
 
@@ -583,7 +631,8 @@ def main() -> int:
         "# Mutation check of the update's wiring",
         "",
         "`python scripts/mutation_check.py` (or `make mutation`) plants each breakage below, one at a time, in a copy of",
-        "the package, runs `tests/test_wiring.py`, `tests/test_recurrent.py` and `tests/test_augmentation.py` and, if they",
+        "the package, runs `tests/test_wiring.py`, `tests/test_recurrent.py`, `tests/test_augmentation.py` and",
+        "`tests/test_target_kl.py` and, if they",
         "pass, the whole fast suite.",
         "A mutant is caught when a test",
         "fails; the first failing test is named.",
