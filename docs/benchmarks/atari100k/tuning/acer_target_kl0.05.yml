@@ -4,6 +4,9 @@
 # leave its average within one call (KL to the average from 0.4 to 94 in its nine updates), each state's step inside
 # the trust region all the while: the trust region bounds each state's own step, not how far the call's updates
 # together move the policy. Does a limit on that stop the jumps?
+# Boxing seed 1 (docs/benchmarks/trust_region.md): -3.3 greedy, 1.2 sampled (the entry's seed 1: 9.5, 4.6). The limit
+# removed the runaway inside a call (largest KL to the average 11 against 140 in the first 21k steps, critic loss 19
+# against 2,396) but not the jumps, which now build up over calls of one or two updates.
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
