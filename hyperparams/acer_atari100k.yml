@@ -13,6 +13,9 @@
 # [0.076, 0.251] (n_steps 20 on the same seeds: 0.073 and 0.024). PPO with the zoo's atari entry, same seeds: Pong
 # -21.0, Breakout 3.4, Boxing -33.4, MsPacman 196.7, Qbert 175.0; DQN with hyperparams/dqn_atari100k.yml, seed 0:
 # Pong -10.8, Breakout 25.6, Boxing 3.0, MsPacman 1167.3, Qbert 729.2 (mean 0.305).
+# trust_region_delta 0.1 (docs/benchmarks/atari100k/tuning/acer_delta0.1.yml) is ahead of this entry's delta 1 on
+# seed 0 of every game (five-game mean 0.358 against 0.208 greedy, 0.309 against 0.162 sampled) and on Breakout over
+# seeds 0-2; the entry switches once Pong, MsPacman and Qbert have run it on seeds 1-2 (docs/benchmarks/trust_region.md).
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
