@@ -15,7 +15,8 @@
 # Pong -10.8, Breakout 25.6, Boxing 3.0, MsPacman 1167.3, Qbert 729.2 (mean 0.305).
 # trust_region_delta 0.1 (docs/benchmarks/atari100k/tuning/acer_delta0.1.yml) is ahead of this entry's delta 1 on
 # seed 0 of every game (five-game mean 0.358 against 0.208 greedy, 0.309 against 0.162 sampled) and on Breakout over
-# seeds 0-2; the entry switches once Pong, MsPacman and Qbert have run it on seeds 1-2 (docs/benchmarks/trust_region.md).
+# seeds 0-2 (level on Qbert's seeds 0-1); the entry switches once Pong, MsPacman and Qbert have run it on three seeds
+# and the five-game mean follows (docs/benchmarks/trust_region.md).
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
