@@ -469,12 +469,14 @@ class ACER(OffPolicyAlgorithm):
         :param latest: the segment just collected, whose mu is the policy the call started with
         :return: ``KL[mu || pi]``, the mean over the segment's ``T * B`` states
         """
+        self.policy.set_training_mode(False)  # a measurement: no dropout, no update of batch-norm statistics
         with th.no_grad():
             stats_all, _ = self.policy.batch_statistics(latest)
             # (T, B, p_mu) -> (T * B, p_mu)
             behaviour_stats = latest.behaviour_stats.reshape(latest.n_rows, -1)
             kl = self.policy.distribution.behaviour_kl(behaviour_stats, stats_all[: latest.n_rows])
-            return float(kl.mean())
+        self.policy.set_training_mode(True)
+        return float(kl.mean())
 
     def _update(self, batch: TrajectorySamples) -> np.ndarray:
         """
