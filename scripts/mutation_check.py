@@ -564,6 +564,20 @@ MUTANTS = [
         "            behaviour_stats = latest.behaviour_stats.transpose(0, 1).reshape(latest.n_rows, -1)",
         "target_kl: mu of the segment read env-major against pi's step-major rows",
     ),
+    Mutant(
+        "M74",
+        "sb3_acer/acer.py",
+        "        self.policy.set_training_mode(False)  # a measurement: no dropout, no update of batch-norm statistics",
+        "        pass",
+        "target_kl: the KL measured in training mode (each measurement steps batch-norm running statistics)",
+    ),
+    Mutant(
+        "M75",
+        "sb3_acer/acer.py",
+        "        self.policy.set_training_mode(True)\n        return float(kl.mean())",
+        "        return float(kl.mean())",
+        "target_kl: the policy left in eval mode after the measurement (later updates do not train batch norm)",
+    ),
 ]
 
 

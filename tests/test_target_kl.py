@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from test_wiring import make_env, make_model
 from torch.distributions import Categorical, Normal, kl_divergence
 
@@ -153,3 +154,64 @@ def test_target_kl_is_saved(tmp_path: Any) -> None:
     assert ACER.load(tmp_path / "model").target_kl == 0.02
     with pytest.raises(ValueError, match="target_kl must be None or > 0, got -1"):
         ACER.load(tmp_path / "model", target_kl=-1)
+
+
+class BatchNormExtractor(BaseFeaturesExtractor):
+    """A features extractor with running statistics, which only a forward pass in training mode changes."""
+
+    def __init__(self, observation_space: spaces.Box, features_dim: int = 8) -> None:
+        super().__init__(observation_space, features_dim)
+        self.net = th.nn.Sequential(
+            th.nn.Flatten(), th.nn.Linear(int(np.prod(observation_space.shape)), features_dim), th.nn.BatchNorm1d(features_dim)
+        )
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return self.net(observations)
+
+
+@pytest.mark.parametrize("target_kl", [None, 1e9])
+def test_the_kl_measurement_leaves_batch_norm_statistics_alone(
+    target_kl: float | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The KL is a measurement: the updates move the running statistics, the measurement after them does not."""
+    policy_kwargs = dict(net_arch=[16], features_extractor_class=BatchNormExtractor)
+    model = ACER(
+        "MlpPolicy",
+        make_env(False),
+        n_steps=5,
+        replay_start=0,
+        batch_size=4,
+        replay_ratio=1.0,
+        seed=0,
+        target_kl=target_kl,
+        policy_kwargs=policy_kwargs,
+    )
+    norms = [module for module in model.policy.modules() if isinstance(module, th.nn.BatchNorm1d)]
+    assert norms
+    measure, update = model._kl_to_behaviour, model._update
+    moved_by_updates, seen = [], []
+
+    def running(module: th.nn.BatchNorm1d) -> tuple[th.Tensor, ...]:
+        return module.running_mean.clone(), module.running_var.clone(), module.num_batches_tracked.clone()
+
+    def spy_update(batch: Any) -> Any:
+        before = [running(module) for module in norms]
+        result = update(batch)
+        moved_by_updates.append(any(int(b[2]) != int(module.num_batches_tracked) for b, module in zip(before, norms)))
+        return result
+
+    def spy_measure(latest: Any) -> float:
+        before = [running(module) for module in norms]
+        kl = measure(latest)
+        for (mean, var, tracked), module in zip(before, norms, strict=True):
+            th.testing.assert_close(module.running_mean, mean, rtol=0, atol=0)
+            th.testing.assert_close(module.running_var, var, rtol=0, atol=0)
+            assert int(module.num_batches_tracked) == int(tracked)
+        seen.append(model.policy.training)  # back in training mode for the next update
+        return kl
+
+    monkeypatch.setattr(model, "_update", spy_update)
+    monkeypatch.setattr(model, "_kl_to_behaviour", spy_measure)
+    model.learn(100)
+    assert seen and all(seen)
+    assert moved_by_updates and all(moved_by_updates)
