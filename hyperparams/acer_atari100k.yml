@@ -7,16 +7,14 @@
 #
 # Updates per env step: (1 + 8) / (4 * 5) = 0.45, each on 16 segments of 5 steps; replay memory: 100k steps of 7.1 KB,
 # 0.7 GB. Tuned by hand (docs/benchmarks/atari100k.md, "Tuning: what was tried"): n_steps 5 replaced the first entry's
-# 20 (docs/benchmarks/atari100k/tuning/acer_nsteps20.yml). Measured on the five games of the protocol, 30 full games
-# per run, greedy, mean over seeds 0-2: Pong -12.1 (human-normalised 0.243), Breakout 14.0 (0.426), Boxing 3.2
-# (0.258), MsPacman 727.1 (0.063), Qbert 436.1 (0.020); over the five, mean 0.202 [0.122, 0.303], IQM 0.148
-# [0.076, 0.251] (n_steps 20 on the same seeds: 0.073 and 0.024). PPO with the zoo's atari entry, same seeds: Pong
-# -21.0, Breakout 3.4, Boxing -33.4, MsPacman 196.7, Qbert 175.0; DQN with hyperparams/dqn_atari100k.yml, seed 0:
-# Pong -10.8, Breakout 25.6, Boxing 3.0, MsPacman 1167.3, Qbert 729.2 (mean 0.305).
-# trust_region_delta 0.1 (docs/benchmarks/atari100k/tuning/acer_delta0.1.yml) is ahead of this entry's delta 1 on
-# seed 0 of every game (five-game mean 0.358 against 0.208 greedy, 0.309 against 0.162 sampled) and on Breakout over
-# seeds 0-2 (level on Qbert's seeds 0-1); the entry switches once Pong, MsPacman and Qbert have run it on three seeds
-# and the five-game mean follows (docs/benchmarks/trust_region.md).
+# 20 (docs/benchmarks/atari100k/tuning/acer_nsteps20.yml), then trust_region_delta 0.1 replaced 1
+# (docs/benchmarks/atari100k/tuning/acer_nsteps5.yml). Measured on the five games of the protocol, 30 full games per
+# run, greedy, mean over seeds 0-2: Pong -8.5 (human-normalised 0.344), Breakout 17.9 (0.562), Boxing 1.8 (0.141),
+# MsPacman 722.3 (0.062), Qbert 576.1 (0.031); over the five, mean 0.228 [0.161, 0.306], IQM 0.155 [0.101, 0.244] (with delta 1 on the same
+# seeds: 0.202 [0.122, 0.303] and 0.148; n_steps 20: 0.073 and 0.024); with sampled actions 0.219 [0.165, 0.274] (delta 1: 0.158).
+# PPO with the zoo's atari entry, same seeds: Pong -21.0, Breakout 3.4, Boxing -33.4, MsPacman 196.7, Qbert 175.0;
+# DQN with hyperparams/dqn_atari100k.yml, seed 0: Pong -10.8, Breakout 25.6, Boxing 3.0, MsPacman 1167.3, Qbert 729.2
+# (mean 0.305).
 atari:
   env_wrapper:
     - stable_baselines3.common.atari_wrappers.AtariWrapper
@@ -37,13 +35,16 @@ atari:
   # seeds; on Qbert 271.7 with it and 359.2 without (3 seeds; the last 10 training games 493 with it and 388 without);
   # with delta = 0.1 it binds on 39% of the states on Breakout and scores 17.1 (3 seeds; 18.7 with delta = 1), and on
   # Qbert 485.6 against 271.7 (3 seeds, ahead on each); over the two games delta = 1 has the higher mean
-  # human-normalised score (0.299 against 0.279), so it stays; with n_steps 5 it binds on 6-19% of the states, and
-  # delta = 0.1 on this entry scored 17.9 on Breakout (3 seeds, ahead on each) and 1.8 on Boxing (3 seeds) against
-  # 14.0 and 3.2, binding on 29% and 23% of the states: over the two games 0.351 against 0.342 greedy and 0.340
-  # against 0.263 sampled (docs/benchmarks/atari100k/tuning/acer_delta0.1.yml); delta = 1 stays until delta = 0.1 has
-  # run on the other three games. On the probabilities or the logits alike, the trust region does not stop the
-  # policy's jumps away from its average on Boxing (docs/benchmarks/trust_region.md, measured update by update)
+  # human-normalised score (0.299 against 0.279), so it stayed then; with n_steps 5 it binds on 6-19% of the states,
+  # and delta = 0.1 with n_steps 5 scored 17.9 on Breakout (3 seeds, ahead on each) and 1.8 on Boxing (3 seeds) against
+  # 14.0 and 3.2, binding on 29% and 23% of the states (docs/benchmarks/atari100k/tuning/acer_delta0.1.yml). Over the
+  # five games and three seeds delta = 0.1 has the higher mean, 0.228 [0.161, 0.306] against 0.202 greedy and 0.219 [0.165, 0.274] against 0.158
+  # sampled (ahead on Pong, Breakout and Qbert, level on MsPacman, behind on Boxing greedy), binds on 23-34% of the
+  # states (delta = 1: 6-17%) and holds the KL to the average policy lower on every game. On the probabilities or the
+  # logits alike, the trust region does not stop the policy's jumps away from its average on Boxing
+  # (docs/benchmarks/trust_region.md, measured update by update)
   trust_region_space: probabilities
+  trust_region_delta: 0.1
   learning_rate: !!float 2.5e-4
   gamma: 0.99
   ent_coef: 0.01
