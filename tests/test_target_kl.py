@@ -195,9 +195,9 @@ def test_the_kl_measurement_leaves_batch_norm_statistics_alone(
         return module.running_mean.clone(), module.running_var.clone(), module.num_batches_tracked.clone()
 
     def spy_update(batch: Any) -> Any:
-        before = [running(module) for module in norms]
+        tracked = [int(module.num_batches_tracked) for module in norms]
         result = update(batch)
-        moved_by_updates.append(any(int(b[2]) != int(module.num_batches_tracked) for b, module in zip(before, norms)))
+        moved_by_updates.append(any(n != int(module.num_batches_tracked) for n, module in zip(tracked, norms, strict=True)))
         return result
 
     def spy_measure(latest: Any) -> float:
