@@ -189,15 +189,19 @@ Runs = dict[tuple[str, int], dict[str, Any]]
 
 def load_setting(spec: str) -> tuple[str, Runs]:
     """
-    :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``
+    :param spec: ``LABEL=GLOB``, the glob matching JSONL files of ``scripts/benchmark.py``; several globs are separated
+        by commas (``LABEL=GLOB,GLOB``), each of which must match a file
     :return: the label and its runs (the records without an ``error``)
     """
-    label, sep, pattern = spec.partition("=")
-    if not sep or not label or not pattern:
+    label, sep, patterns = spec.partition("=")
+    if not sep or not label or not patterns:
         raise ValueError(f"--runs {spec!r}: expected LABEL=GLOB")
-    paths = sorted(glob.glob(pattern))
-    if not paths:
-        raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
+    paths: list[str] = []
+    for pattern in patterns.split(","):
+        matched = sorted(glob.glob(pattern))
+        if not matched:
+            raise ValueError(f"--runs {spec!r}: no file matches {pattern!r}")
+        paths += [path for path in matched if path not in paths]  # a file two globs match is read once
     records = [r for r in read_records([Path(path) for path in paths]) if "error" not in r]  # failed runs: nothing to use
     repeated = repeated_run(records, ("env", "seed"))
     if repeated is not None:

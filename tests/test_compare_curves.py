@@ -46,7 +46,28 @@ def test_bad_input_names_the_offending_value(tmp_path: Path) -> None:
         compare_curves.load_setting(f"a={tmp_path}/missing*.jsonl")
     with pytest.raises(ValueError, match="Pong seed 0 appears more than once"):
         compare_curves.load_setting(f"a={tmp_path}/twice.jsonl")
+    with pytest.raises(ValueError, match=r"'nothing\*\.jsonl'"):
+        compare_curves.load_setting(f"a={tmp_path}/a.jsonl,nothing*.jsonl")
     with pytest.raises(ValueError, match="two or more"):
         compare_curves.main(["--runs", f"a={tmp_path}/a.jsonl", "--out", str(tmp_path / "x.png")])
     with pytest.raises(ValueError, match="no \\(env, seed\\) run in common"):
         compare_curves.main(["--runs", f"a={tmp_path}/a.jsonl", f"b={tmp_path}/other.jsonl", "--out", str(tmp_path / "x.png")])
+
+
+def test_own_seeds_draws_each_setting_over_all_its_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # the entry: Pong seeds 0-2, Breakout seed 1; a peer: Pong seed 0 only, Qbert seed 0
+    write(tmp_path / "entry.jsonl", [record("Pong", s, 0.0) for s in (2, 0, 1)] + [record("Breakout", 1, 0.0)])
+    write(tmp_path / "peer.jsonl", [record("Pong", 0, 5.0)])
+    write(tmp_path / "peer_qbert.jsonl", [record("Qbert", 0, 5.0)])
+    out = tmp_path / "curves.png"
+    # two globs for the peer, the second matching the first's file again: read once
+    runs = [f"entry={tmp_path}/entry.jsonl", f"peer={tmp_path}/peer_qbert.jsonl,{tmp_path}/peer*.jsonl"]
+    compare_curves.main(["--runs", *runs, "--out", str(out), "--own-seeds"])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Pong is the only env both have run; each keeps its own seeds on it (without the flag: seed 0 alone)
+    assert capsys.readouterr().out == f"wrote {out}: Pong seeds entry [0, 1, 2], peer [0]\n"
+    compare_curves.main(["--runs", *runs, "--out", str(out)])
+    assert capsys.readouterr().out == f"wrote {out}: Pong seeds [0]\n"
+    write(tmp_path / "other.jsonl", [record("Boxing", 0, 0.0)])
+    with pytest.raises(ValueError, match="no env that each of them has run"):
+        compare_curves.main(["--runs", runs[0], f"b={tmp_path}/other.jsonl", "--out", str(out), "--own-seeds"])
