@@ -60,13 +60,12 @@ def plot(labels: list[str], settings: list[Runs], path: Path, each_own_seeds: bo
     import matplotlib.pyplot as plt
 
     if each_own_seeds:
-        panels = own_seeds(settings)
-        if not panels:
-            raise ValueError(f"the settings {labels} have no env that each of them has run")
+        panels, missing = own_seeds(settings), "env that each of them has run"
     else:
         panels = {env: [seeds] * len(settings) for env, seeds in shared_seeds(settings).items()}
-        if not panels:
-            raise ValueError(f"the settings {labels} have no (env, seed) run in common")
+        missing = "(env, seed) run in common"
+    if not panels:
+        raise ValueError(f"the settings {labels} have no {missing}")
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), squeeze=False)
     for ax, (env, per_setting) in zip(axes[0], panels.items()):
         grid = np.linspace(
