@@ -45,9 +45,9 @@ atari:
   # (docs/benchmarks/trust_region.md, measured update by update)
   trust_region_space: probabilities
   trust_region_delta: 0.1
-  # learning_rate 5e-4 (with delta 0.1), seed 0 only: MsPacman 1377.3 and Qbert 678.3 against 686.3 and 566.7,
-  # Breakout 16.2 and Pong -9.3 against 25.8 and 3.4 (docs/benchmarks/atari100k/tuning/acer_delta0.1_lr5e-4.yml);
-  # one seed per game and a split result, so the entry keeps 2.5e-4
+  # learning_rate 5e-4 (with delta 0.1; docs/benchmarks/atari100k/tuning/acer_delta0.1_lr5e-4.yml): seeds 0-2 score
+  # 784.4 on MsPacman and 602.8 on Qbert against 722.3 and 576.1, inside the seeds' spread; seed 0 scores 16.2 on
+  # Breakout and -9.3 on Pong against 25.8 and 3.4. The entry keeps 2.5e-4
   learning_rate: !!float 2.5e-4
   gamma: 0.99
   ent_coef: 0.01
