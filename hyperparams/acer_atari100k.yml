@@ -26,7 +26,9 @@ atari:
   buffer_size: 100000
   batch_size: 16
   # replay ratio 4 on Breakout, seed 0: 13.8 greedy against 17.3, a slower start and a broader policy
-  # (docs/benchmarks/atari100k/tuning/acer_rr4.yml)
+  # (docs/benchmarks/atari100k/tuning/acer_rr4.yml); replay ratio 16 (with delta 0.1) on Breakout and MsPacman, seed 0:
+  # 13.0 and 518.0 greedy against 25.8 and 686.3 (16.5 and 770.0 sampled against 17.7 and 657.0), a narrower policy
+  # further from its average, the trust region binding on fewer states (docs/benchmarks/atari100k/tuning/acer_rr16.yml)
   replay_ratio: 8
   replay_start: 1600
   # the trust region on the probability vector (the paper's parametrisation), measured with n_steps 20: on the logits
